@@ -1,0 +1,308 @@
+//! INFADP (GOPS `gops/algorithm/infadp.py`; Li 2023, "Reinforcement Learning for Sequential
+//! Decision and Optimal Control"): model-based actor-critic with a state-value critic V(s) and a
+//! deterministic actor, trained through a differentiable model of the task.
+//!
+//! From a replayed state s_0 the *current* policy is rolled through the model for N steps:
+//!   a_k = π(o_k),  (s_{k+1}, r_k, d_{k+1}) = f(s_k, a_k),
+//!   G = Σ_{k<N} γ^k r_k + (1 − d_N) γ^N V'(o_N)      (rewards after a done are masked)
+//! Policy evaluation (critic):   L_V = mean[(V(o_0) − stopgrad(G))²]
+//! Policy improvement (actor):   L_π = −mean[G] + penalty(π)   (gradients through f and V')
+//! The two updates alternate (pev_step = pim_step = 1), and only the network just stepped is
+//! softly copied to its target (only V' is used).
+
+use std::collections::HashMap;
+
+use candle_core::{DType, Device, Module, Tensor};
+use candle_nn::VarMap;
+use serde::{Deserialize, Serialize};
+
+use super::replay::Batch;
+use crate::Result;
+use crate::envs::Model;
+use crate::nets::layers::{Activation, Trunk, linear};
+use crate::nets::{Actor, Head, NetsConfig, build_actor};
+use crate::optim::Adam;
+use crate::params::{seeded_var_builder, vars_with_prefix};
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct InfadpConfig {
+    pub gamma: f64,
+    /// Soft target update rate (paper Table 8 and GOPS' LQ example: 0.2).
+    pub tau: f64,
+    /// Model rollout length N, the paper's "prediction step".
+    pub forward_step: usize,
+    pub actor_lr: f64,
+    pub critic_lr: f64,
+    pub critic_hidden: Vec<usize>,
+    pub critic_activation: Activation,
+    pub batch_size: usize,
+    pub buffer_size: usize,
+    /// Environment steps collected before the first update (GOPS `buffer_warm_size`).
+    pub warmup_steps: u64,
+    /// Environment steps per gradient step (GOPS `sample_batch_size`).
+    pub env_steps_per_update: u64,
+    /// Std of the Gaussian exploration noise on the normalised action.
+    pub explore_std: f64,
+}
+
+impl Default for InfadpConfig {
+    fn default() -> Self {
+        // Paper Table 8 where it gives a value; the rest from GOPS' INFADP examples.
+        InfadpConfig {
+            gamma: 0.99,
+            tau: 0.2,
+            forward_step: 10,
+            actor_lr: 1e-3,
+            critic_lr: 1e-3,
+            critic_hidden: vec![64, 64],
+            critic_activation: Activation::Gelu,
+            batch_size: 64,
+            buffer_size: 100_000,
+            warmup_steps: 1000,
+            env_steps_per_update: 8,
+            explore_std: 0.2,
+        }
+    }
+}
+
+impl InfadpConfig {
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        let unit = |n: &str, v: f64| {
+            if v.is_finite() && (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(format!("infadp.{n} must be in [0, 1] (got {v})"))
+            }
+        };
+        unit("gamma", self.gamma)?;
+        unit("tau", self.tau)?;
+        for (n, v) in [("actor_lr", self.actor_lr), ("critic_lr", self.critic_lr)] {
+            if !(v.is_finite() && v > 0.0 && v < 1.0) {
+                return Err(format!("infadp.{n} must be in (0, 1) (got {v})"));
+            }
+        }
+        if !(self.explore_std.is_finite() && self.explore_std >= 0.0) {
+            return Err(format!(
+                "infadp.explore_std must be >= 0 (got {})",
+                self.explore_std
+            ));
+        }
+        if self.forward_step == 0 || self.forward_step > 1000 {
+            return Err(format!(
+                "infadp.forward_step must be between 1 and 1000 (got {})",
+                self.forward_step
+            ));
+        }
+        if self.batch_size == 0 || self.batch_size > 1 << 20 {
+            return Err(format!(
+                "infadp.batch_size must be between 1 and 1048576 (got {})",
+                self.batch_size
+            ));
+        }
+        if self.buffer_size == 0 || self.buffer_size > 50_000_000 {
+            return Err(format!(
+                "infadp.buffer_size must be between 1 and 5e7 (got {})",
+                self.buffer_size
+            ));
+        }
+        if self.env_steps_per_update == 0 {
+            return Err("infadp.env_steps_per_update must be at least 1".into());
+        }
+        crate::nets::check_sizes("infadp.critic_hidden", &self.critic_hidden)
+    }
+}
+
+/// A state-value MLP V(o).
+struct ValueNet {
+    trunk: Trunk,
+    out: candle_nn::Linear,
+}
+
+impl ValueNet {
+    fn new(
+        obs_dim: usize,
+        hidden: &[usize],
+        act: Activation,
+        vb: candle_nn::VarBuilder,
+    ) -> candle_core::Result<Self> {
+        let trunk = Trunk::new(obs_dim, hidden, act, vb.pp("trunk"))?;
+        let out = linear(hidden.last().copied().unwrap_or(obs_dim), 1, vb.pp("out"))?;
+        Ok(ValueNet { trunk, out })
+    }
+    fn forward(&self, obs: &Tensor) -> candle_core::Result<Tensor> {
+        self.out.forward(&self.trunk.forward(obs)?)?.squeeze(1)
+    }
+}
+
+pub struct Infadp {
+    pub cfg: InfadpConfig,
+    pub actor: Box<dyn Actor>,
+    critic: ValueNet,
+    critic_target: ValueNet,
+    /// All variables: `actor.*`, `critic.*`, `critic_target.*`.
+    pub vars: VarMap,
+    actor_opt: Adam,
+    critic_opt: Adam,
+    model: Box<dyn Model>,
+    iteration: u64,
+}
+
+pub const METRICS: &[&str] = &["critic_loss", "actor_loss", "penalty"];
+
+impl Infadp {
+    pub fn new(
+        cfg: &InfadpConfig,
+        net: &str,
+        nets: &NetsConfig,
+        obs_dim: usize,
+        act_dim: usize,
+        model: Box<dyn Model>,
+        seed: u64,
+    ) -> Result<Self> {
+        let vars = VarMap::new();
+        let vb = seeded_var_builder(&vars, seed, DType::F32);
+        let actor = build_actor(
+            net,
+            nets,
+            obs_dim,
+            act_dim,
+            Head::Deterministic,
+            vb.pp("actor"),
+        )?;
+        let critic = ValueNet::new(
+            obs_dim,
+            &cfg.critic_hidden,
+            cfg.critic_activation,
+            vb.pp("critic"),
+        )?;
+        let critic_target = ValueNet::new(
+            obs_dim,
+            &cfg.critic_hidden,
+            cfg.critic_activation,
+            vb.pp("critic_target"),
+        )?;
+        hard_copy(&vars, "critic.", "critic_target.")?;
+        let actor_params = vars_with_prefix(&vars, "actor.")
+            .into_iter()
+            .filter(|(n, _)| !crate::nets::layers::is_buffer(n))
+            .collect();
+        let actor_opt = Adam::new(actor_params, cfg.actor_lr)?;
+        let critic_opt = Adam::new(vars_with_prefix(&vars, "critic."), cfg.critic_lr)?;
+        Ok(Infadp {
+            cfg: cfg.clone(),
+            actor,
+            critic,
+            critic_target,
+            vars,
+            actor_opt,
+            critic_opt,
+            model,
+            iteration: 0,
+        })
+    }
+
+    /// The N-step model return G from true states `s0` whose observations are `o0`.
+    /// Returns (G [B], V(o0) [B], actor penalty at o0).
+    fn rollout(&self, s0: &Tensor, o0: &Tensor) -> candle_core::Result<(Tensor, Tensor)> {
+        let b = s0.dim(0)?;
+        let dev = s0.device();
+        let mut state = s0.clone();
+        let mut obs = o0.clone();
+        let mut alive = Tensor::ones(b, DType::F32, dev)?;
+        let mut ret = Tensor::zeros(b, DType::F32, dev)?;
+        let mut penalty = Tensor::zeros((), DType::F32, dev)?;
+        let mut discount = 1.0;
+        for k in 0..self.cfg.forward_step {
+            // Training forwards start every sample from the zero recurrent state (paper §3.1).
+            let out = self.actor.forward(&obs, None, k == 0)?;
+            if k == 0 {
+                penalty = out.penalty;
+            }
+            let st = self.model.step(&state, &out.params)?;
+            ret = (ret + ((&st.reward * &alive)? * discount)?)?;
+            // MaskAtDone: after a terminal step the state is frozen and rewards are zero.
+            alive = (&alive * (1.0 - &st.done)?)?;
+            state = st.state;
+            obs = self.model.observe(&state)?;
+            discount *= self.cfg.gamma;
+        }
+        let v_end = self.critic_target.forward(&obs)?;
+        let g = (ret + ((v_end * alive)? * discount)?)?;
+        Ok((g, penalty))
+    }
+
+    pub fn update(&mut self, batch: &Batch) -> Result<[f64; 3]> {
+        let pev = self.iteration % 2 == 0;
+        self.iteration += 1;
+        if pev {
+            let (g, _) = self.rollout(&batch.state, &batch.obs)?;
+            let v = self.critic.forward(&batch.obs)?;
+            let loss = (v - g.detach())?.sqr()?.mean_all()?;
+            let grads = loss.backward()?;
+            self.critic_opt.step(&grads)?;
+            soft_update(&self.vars, "critic.", "critic_target.", self.cfg.tau)?;
+            Ok([scalar(&loss)?, f64::NAN, f64::NAN])
+        } else {
+            let (g, penalty) = self.rollout(&batch.state, &batch.obs)?;
+            let objective = g.mean_all()?.neg()?;
+            let loss = (&objective + &penalty)?;
+            let grads = loss.backward()?;
+            self.actor_opt.step(&grads)?;
+            Ok([f64::NAN, scalar(&objective)?, scalar(&penalty)?])
+        }
+    }
+
+    /// Every tensor needed to continue the run: variables and optimiser moments.
+    pub fn tensors(&self) -> candle_core::Result<HashMap<String, Tensor>> {
+        let mut out: HashMap<String, Tensor> = self
+            .vars
+            .data()
+            .lock()
+            .expect("varmap lock")
+            .iter()
+            .map(|(k, v)| (k.clone(), v.as_tensor().clone()))
+            .collect();
+        for (prefix, opt) in [
+            ("opt.actor.", &self.actor_opt),
+            ("opt.critic.", &self.critic_opt),
+        ] {
+            let (m, t) = opt.state();
+            for (k, v) in m {
+                out.insert(format!("{prefix}{k}"), v);
+            }
+            out.insert(
+                format!("{prefix}step"),
+                Tensor::new(&[t as f32], &Device::Cpu)?,
+            );
+        }
+        Ok(out)
+    }
+}
+
+fn scalar(t: &Tensor) -> candle_core::Result<f64> {
+    t.to_dtype(DType::F64)?.to_scalar::<f64>()
+}
+
+/// target ← source for every `src_prefix*` variable.
+pub fn hard_copy(vars: &VarMap, src: &str, dst: &str) -> candle_core::Result<()> {
+    soft_update(vars, src, dst, 1.0)
+}
+
+/// θ' ← (1 − τ) θ' + τ θ over matching names.
+pub fn soft_update(vars: &VarMap, src: &str, dst: &str, tau: f64) -> candle_core::Result<()> {
+    let data = vars.data().lock().expect("varmap lock");
+    for (name, v) in data.iter().filter(|(k, _)| k.starts_with(src)) {
+        let tname = format!("{dst}{}", &name[src.len()..]);
+        let Some(t) = data.get(&tname) else {
+            candle_core::bail!("no target variable {tname}")
+        };
+        let new = if tau == 1.0 {
+            v.as_tensor().copy()?
+        } else {
+            ((t.as_tensor() * (1.0 - tau))? + (v.as_tensor() * tau)?)?
+        };
+        t.set(&new)?;
+    }
+    Ok(())
+}

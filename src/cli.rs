@@ -1,0 +1,86 @@
+//! Command-line interface (clap derive). Only subcommands that work are listed.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "smode",
+    version,
+    about = "Train and evaluate smooth RL policies (SmODE, LTC, LipsNet, MLP) under observation noise"
+)]
+pub struct Cli {
+    /// Random seed (weights, environment, noise, replay); overrides the scenario's.
+    #[arg(long, global = true)]
+    pub seed: Option<u64>,
+    /// Directory that holds run directories.
+    #[arg(long, global = true, default_value = "runs")]
+    pub out: PathBuf,
+    /// No progress output.
+    #[arg(long, global = true)]
+    pub quiet: bool,
+    /// Compute threads for candle (small networks run fastest on one).
+    #[arg(long, global = true, default_value_t = 1)]
+    pub threads: usize,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Train a policy; writes runs/<name>/ with config.yaml, progress.csv and checkpoints.
+    Train(TrainArgs),
+    /// Evaluate a trained run; writes eval.csv and episodes.csv.
+    Eval(EvalArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    /// Scenario YAML holding every setting; flags below override it.
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Task: lqr.
+    #[arg(long)]
+    pub env: Option<String>,
+    /// Actor network: mlp, lipsnet, ltc, smode.
+    #[arg(long)]
+    pub net: Option<String>,
+    /// Algorithm (default: the task's own; lqr → infadp).
+    #[arg(long)]
+    pub algo: Option<String>,
+    /// Environment steps to train for.
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Observation noise level (std for gaussian, half-width for uniform).
+    #[arg(long)]
+    pub noise: Option<f64>,
+    /// Observation noise kind: gaussian or uniform.
+    #[arg(long)]
+    pub noise_kind: Option<String>,
+    /// Override any scenario value: --set infadp.actor_lr=3e-4 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Run directory name (default: <env>-<net>-s<seed>-<UTC time>).
+    #[arg(long)]
+    pub name: Option<String>,
+}
+
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// Run directory (default: the newest run under --out).
+    #[arg(long)]
+    pub run: Option<PathBuf>,
+    /// Observation noise level (default: the run's own).
+    #[arg(long)]
+    pub noise: Option<f64>,
+    /// Observation noise kind (default: the run's own).
+    #[arg(long)]
+    pub noise_kind: Option<String>,
+    /// Evaluation episodes.
+    #[arg(long, default_value_t = 20)]
+    pub episodes: usize,
+    /// Which checkpoint: last or best.
+    #[arg(long, default_value = "last")]
+    pub checkpoint: String,
+}

@@ -1,0 +1,89 @@
+use anyhow::{Context, Result};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+
+use smode::checkpoint::load_run;
+use smode::envs::{NoiseKind, NoiseSpec, NoisyEnv};
+use smode::metrics::evaluate;
+use smode::params::sub_seed;
+use smode::rundir::{newest_run, write_atomic};
+
+use crate::cli::{Cli, EvalArgs};
+
+pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
+    if a.episodes == 0 || a.episodes > 1_000_000 {
+        anyhow::bail!(
+            "--episodes must be between 1 and 1000000 (got {})",
+            a.episodes
+        );
+    }
+    let dir = match &a.run {
+        Some(d) => d.clone(),
+        None => {
+            let d = newest_run(&cli.out)?;
+            eprintln!(
+                "smode: evaluating the newest run under {}: {}",
+                cli.out.display(),
+                d.display()
+            );
+            d
+        }
+    };
+    let run = load_run(&dir, &a.checkpoint)?;
+    let mut noise = run.scenario.noise.clone();
+    if let Some(k) = &a.noise_kind {
+        noise.kind = match k.as_str() {
+            "gaussian" => NoiseKind::Gaussian,
+            "uniform" => NoiseKind::Uniform,
+            other => anyhow::bail!("unknown noise kind '{other}'; valid: gaussian, uniform"),
+        };
+    }
+    if let Some(l) = a.noise {
+        noise.level = l;
+    }
+    noise.validate().map_err(anyhow::Error::msg)?;
+    let seed = cli.seed.unwrap_or(run.scenario.seed);
+    let sc = &run.scenario;
+    let inner = smode::envs::make_env(&sc.env, &sc.env_config)?;
+    let mut env = NoisyEnv::new(
+        inner,
+        NoiseSpec { ..noise.clone() },
+        sub_seed(seed, smode::algos::trainer::SEED_EVAL_NOISE),
+    );
+    let mut rng = StdRng::seed_from_u64(sub_seed(seed, smode::algos::trainer::SEED_EVAL_ENV));
+    let ev = evaluate(run.actor.as_ref(), &mut env, a.episodes, &mut rng)?;
+
+    let out_dir = dir
+        .join("eval")
+        .join(format!("{}-{}", noise.kind.as_str(), noise.level));
+    std::fs::create_dir_all(&out_dir).with_context(|| {
+        format!(
+            "cannot create {}; is the run directory writable?",
+            out_dir.display()
+        )
+    })?;
+    let text = smode::metrics::eval_csv(&noise, &ev)?;
+    write_atomic(&out_dir.join("eval.csv"), text.as_bytes())?;
+    let optimal = (sc.env == "lqr")
+        .then(|| smode::envs::lqr::LqrConfig::from_env_config(&sc.env_config))
+        .transpose()?;
+    let text = smode::metrics::episodes_csv(&ev, |x0| {
+        optimal
+            .as_ref()
+            .map(|c| smode::riccati::optimal_return(c, [x0[0], x0[1]], c.max_steps))
+    })?;
+    write_atomic(&out_dir.join("episodes.csv"), text.as_bytes())?;
+    println!(
+        "eval {}  noise {} {}  episodes {}  TAR {:.3} ± {:.3}  fluctuation {:.5} ± {:.5}  -> {}",
+        dir.display(),
+        noise.kind.as_str(),
+        noise.level,
+        a.episodes,
+        ev.tar,
+        ev.tar_std,
+        ev.fluct,
+        ev.fluct_std,
+        out_dir.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,15 @@
+//! Subcommands: each wires library parts together; the maths lives in nets/, algos/, envs/.
+
+mod eval;
+mod train;
+
+use anyhow::Result;
+
+use crate::cli::{Cli, Command};
+
+pub fn run(cli: Cli) -> Result<()> {
+    match &cli.command {
+        Command::Train(a) => train::run(&cli, a),
+        Command::Eval(a) => eval::run(&cli, a),
+    }
+}

@@ -1,0 +1,94 @@
+//! Environments. Agents always act in [-1, 1]^act_dim; each task maps that to its own bounds.
+
+pub mod lqr;
+pub mod noise;
+
+use candle_core::Tensor;
+use rand::rngs::StdRng;
+
+use crate::{Error, Result};
+
+pub use noise::{NoiseKind, NoiseSpec, NoisyEnv};
+
+/// One transition as the agent sees it.
+#[derive(Debug, Clone)]
+pub struct Step {
+    pub obs: Vec<f64>,
+    pub reward: f64,
+    pub terminated: bool,
+    pub truncated: bool,
+}
+
+/// A task. `true_state` is the full simulator state (never noisy); model-based algorithms
+/// store it beside the observation.
+pub trait Env: Send {
+    fn name(&self) -> &str;
+    fn obs_dim(&self) -> usize;
+    fn act_dim(&self) -> usize;
+    fn state_dim(&self) -> usize;
+    fn max_steps(&self) -> usize;
+    fn reset(&mut self, rng: &mut StdRng) -> Vec<f64>;
+    /// `action` is in [-1, 1]; values outside are clipped by the task.
+    fn step(&mut self, action: &[f64]) -> Result<Step>;
+    fn true_state(&self) -> Vec<f64>;
+}
+
+/// Output of one batched model step.
+pub struct ModelStep {
+    pub state: Tensor,
+    /// [B]
+    pub reward: Tensor,
+    /// [B], 1.0 where the step ended the episode.
+    pub done: Tensor,
+}
+
+/// A differentiable, batched model of a task, on candle tensors (INFADP, MPC).
+pub trait Model: Send + Sync {
+    fn state_dim(&self) -> usize;
+    fn act_dim(&self) -> usize;
+    /// State [B, state_dim] and normalised action [B, act_dim] -> next state, reward, done.
+    fn step(&self, state: &Tensor, action: &Tensor) -> candle_core::Result<ModelStep>;
+    /// Noise-free observation of a batch of states.
+    fn observe(&self, state: &Tensor) -> candle_core::Result<Tensor>;
+}
+
+/// Names accepted by `--env`.
+pub const ENV_NAMES: &[&str] = &["lqr"];
+
+pub fn canonical_env(name: &str) -> Result<&'static str> {
+    let lower = name.to_ascii_lowercase();
+    ENV_NAMES
+        .iter()
+        .copied()
+        .find(|n| *n == lower)
+        .ok_or_else(|| Error::UnknownName {
+            kind: "env",
+            name: name.to_string(),
+            valid: ENV_NAMES.join(", "),
+        })
+}
+
+/// Default algorithm for each task.
+pub fn default_algo(env: &str) -> &'static str {
+    match env {
+        _ => "infadp",
+    }
+}
+
+pub fn make_env(name: &str, cfg: &crate::scenario::EnvConfig) -> Result<Box<dyn Env>> {
+    match canonical_env(name)? {
+        "lqr" => Ok(Box::new(lqr::Lqr::new(lqr::LqrConfig::from_env_config(
+            cfg,
+        )?))),
+        _ => unreachable!("canonical_env returns only known names"),
+    }
+}
+
+pub fn make_model(name: &str, cfg: &crate::scenario::EnvConfig) -> Result<Option<Box<dyn Model>>> {
+    match canonical_env(name)? {
+        "lqr" => Ok(Some(Box::new(lqr::LqrModel::new(
+            lqr::LqrConfig::from_env_config(cfg)?,
+        )))),
+        _ => Ok(None),
+    }
+}

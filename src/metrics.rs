@@ -1,0 +1,224 @@
+//! The paper's two metrics, and the evaluation rollouts that measure them.
+//!
+//! TAR (total average return): the mean undiscounted return over evaluation episodes.
+//! Action fluctuation ratio (paper eq. 5, from LipsNet): for one episode of T actions,
+//!   ε = 1/(T−1) Σ_{t=1}^{T−1} ‖a_t − a_{t−1}‖₂,
+//! in the normalised action space [-1, 1]^act_dim, then averaged over episodes.
+
+use candle_core::{DType, Device, Tensor};
+use rand::rngs::StdRng;
+
+use crate::Result;
+use crate::envs::NoisyEnv;
+use crate::nets::{Actor, Head};
+
+/// Mean and population standard deviation.
+pub fn mean_std(xs: &[f64]) -> (f64, f64) {
+    if xs.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = xs.len() as f64;
+    let m = xs.iter().sum::<f64>() / n;
+    let v = xs.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n;
+    (m, v.sqrt())
+}
+
+/// Fluctuation ratio of one episode's actions (eq. 5); 0 for episodes of one step.
+pub fn fluctuation(actions: &[Vec<f64>]) -> f64 {
+    if actions.len() < 2 {
+        return 0.0;
+    }
+    let s: f64 = actions
+        .windows(2)
+        .map(|w| {
+            w[0].iter()
+                .zip(&w[1])
+                .map(|(a, b)| (b - a) * (b - a))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .sum();
+    s / (actions.len() - 1) as f64
+}
+
+/// A policy that acts from observations, carrying its recurrent state within an episode.
+pub struct Policy<'a> {
+    pub actor: &'a dyn Actor,
+    state: Option<Tensor>,
+}
+
+impl<'a> Policy<'a> {
+    pub fn new(actor: &'a dyn Actor) -> Self {
+        Policy { actor, state: None }
+    }
+
+    pub fn set_state(&mut self, s: Tensor) {
+        self.state = Some(s);
+    }
+
+    pub fn take_state(&mut self) -> Option<Tensor> {
+        self.state.take()
+    }
+
+    /// Episode start: the recurrent state goes back to zero.
+    pub fn reset(&mut self) {
+        self.state = None;
+    }
+
+    /// Deterministic action in [-1, 1] (tanh of the mean for Gaussian heads).
+    pub fn act(&mut self, obs: &[f64]) -> Result<Vec<f64>> {
+        let x = Tensor::from_vec(
+            obs.iter().map(|&v| v as f32).collect::<Vec<f32>>(),
+            (1, obs.len()),
+            &Device::Cpu,
+        )?;
+        let out = self.actor.forward(&x, self.state.as_ref(), false)?;
+        self.state = out.state.map(|s| s.detach());
+        let p = out
+            .params
+            .squeeze(0)?
+            .to_dtype(DType::F64)?
+            .to_vec1::<f64>()?;
+        Ok(match self.actor.head() {
+            Head::Deterministic => p,
+            Head::Gaussian => p[..p.len() / 2].iter().map(|m| m.tanh()).collect(),
+        })
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Episode {
+    pub ret: f64,
+    pub len: usize,
+    pub fluctuation: f64,
+    pub init_state: Vec<f64>,
+    pub terminated: bool,
+}
+
+pub struct Evaluation {
+    pub episodes: Vec<Episode>,
+    pub tar: f64,
+    pub tar_std: f64,
+    pub fluct: f64,
+    pub fluct_std: f64,
+}
+
+/// Roll the deterministic policy for `n` episodes on `env` (whose noise is the run's).
+pub fn evaluate(
+    actor: &dyn Actor,
+    env: &mut NoisyEnv,
+    n: usize,
+    rng: &mut StdRng,
+) -> Result<Evaluation> {
+    let mut policy = Policy::new(actor);
+    let mut episodes = Vec::with_capacity(n);
+    for _ in 0..n {
+        let mut obs = env.reset(rng);
+        let init_state = env.inner.true_state();
+        policy.reset();
+        let (mut ret, mut actions, mut terminated) = (0.0, Vec::new(), false);
+        for _ in 0..env.inner.max_steps() {
+            let a = policy.act(&obs)?;
+            let st = env.step(&a)?;
+            actions.push(a);
+            ret += st.reward;
+            obs = st.obs;
+            if st.terminated {
+                terminated = true;
+                break;
+            }
+            if st.truncated {
+                break;
+            }
+        }
+        episodes.push(Episode {
+            ret,
+            len: actions.len(),
+            fluctuation: fluctuation(&actions),
+            init_state,
+            terminated,
+        });
+    }
+    let rets: Vec<f64> = episodes.iter().map(|e| e.ret).collect();
+    let fl: Vec<f64> = episodes.iter().map(|e| e.fluctuation).collect();
+    let (tar, tar_std) = mean_std(&rets);
+    let (fluct, fluct_std) = mean_std(&fl);
+    Ok(Evaluation {
+        episodes,
+        tar,
+        tar_std,
+        fluct,
+        fluct_std,
+    })
+}
+
+/// `eval.csv`: one row summarising an evaluation.
+pub fn eval_csv(noise: &crate::envs::NoiseSpec, ev: &Evaluation) -> Result<String> {
+    let mut w = csv::Writer::from_writer(vec![]);
+    w.write_record([
+        "noise_kind",
+        "noise_level",
+        "episodes",
+        "tar_mean",
+        "tar_std",
+        "fluctuation_mean",
+        "fluctuation_std",
+    ])?;
+    w.write_record([
+        noise.kind.as_str().to_string(),
+        noise.level.to_string(),
+        ev.episodes.len().to_string(),
+        ev.tar.to_string(),
+        ev.tar_std.to_string(),
+        ev.fluct.to_string(),
+        ev.fluct_std.to_string(),
+    ])?;
+    Ok(String::from_utf8(
+        w.into_inner()
+            .map_err(|e| csv::Error::from(e.into_error()))?,
+    )
+    .expect("csv is utf-8"))
+}
+
+/// `episodes.csv`: one row per episode, with its initial true state and, where the task has a
+/// known optimum (LQR), the optimal return from that state.
+pub fn episodes_csv(ev: &Evaluation, optimal: impl Fn(&[f64]) -> Option<f64>) -> Result<String> {
+    let mut w = csv::Writer::from_writer(vec![]);
+    let n = ev.episodes.first().map(|e| e.init_state.len()).unwrap_or(0);
+    let has_opt = ev
+        .episodes
+        .first()
+        .is_some_and(|e| optimal(&e.init_state).is_some());
+    let mut header: Vec<String> = ["episode", "return", "length", "terminated", "fluctuation"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    header.extend((0..n).map(|i| format!("init_state_{i}")));
+    if has_opt {
+        header.push("optimal_return".into());
+    }
+    w.write_record(&header)?;
+    for (i, e) in ev.episodes.iter().enumerate() {
+        let mut row = vec![
+            i.to_string(),
+            e.ret.to_string(),
+            e.len.to_string(),
+            e.terminated.to_string(),
+            e.fluctuation.to_string(),
+        ];
+        row.extend(e.init_state.iter().map(|v| v.to_string()));
+        if has_opt {
+            row.push(
+                optimal(&e.init_state)
+                    .map(|v| v.to_string())
+                    .unwrap_or_default(),
+            );
+        }
+        w.write_record(&row)?;
+    }
+    Ok(String::from_utf8(
+        w.into_inner()
+            .map_err(|e| csv::Error::from(e.into_error()))?,
+    )
+    .expect("csv is utf-8"))
+}

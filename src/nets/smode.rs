@@ -1,0 +1,455 @@
+//! SmODE (the paper, §3): an input MLP, three layers of smooth ODE neurons, and a spectrally
+//! normalised linear output layer.
+//!
+//! Each smooth neuron i is a low-pass filter with a learned, state-dependent inverse time
+//! constant f_i > 0 and a learned bound g_i ∈ (−1, 1) (eq. 10):
+//!
+//!   dx_i/dt = −f_i · x_i + f_i · g_i,
+//!   f_i = Σ_j w_ij σ(γ_ij (x_j − μ_ij)) / C_m_i,   g_i = tanh(h_i(x_pre))       (eq. 12)
+//!
+//! solved with the fused semi-implicit Euler step of eq. 14–15 (linear terms in x_i implicit,
+//! the rest explicit), `unfolds` times with Δt = elapsed_time / unfolds:
+//!
+//!   x_i ← (C_m_i/Δt · x_i + g_l,i · v_l,i + S_i · g_i) / (C_m_i/Δt + g_l,i + S_i + ε),
+//!   S_i = Σ_j w_ij σ(γ_ij (x_j − μ_ij)).                                          (eq. 15)
+//!
+//! With every w, C_m, g_l positive the update is a convex combination of the old state, the leak
+//! potential and g_i, which is Theorem 1 (eq. 11) in discrete form: starting from 0 the state
+//! stays within [min(0, g_min), max(0, g_max)] (leak = none).
+//!
+//! The actor loss gets λ1·E_s[Σ_i f_i] + λ2·E_s[Σ_i h_i²] (eq. 16).
+//! The paper is ambiguous in several places; the readings taken by default and the
+//! alternatives offered are listed in docs/networks.md.
+
+use candle_core::{D, Module, Tensor, Var};
+use candle_nn::{Init, VarBuilder};
+use serde::{Deserialize, Serialize};
+
+use super::layers::{Activation, SnLinear, Trunk, inv_softplus, linear, softplus};
+use super::{Actor, Head};
+
+/// The leak term of the neuron update.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum LeakMode {
+    /// eq. 10 as the theorems are stated: no leak (g_l = 0).
+    None,
+    /// eq. 15 as printed: a leak conductance equal to C_m toward a learned x_leak.
+    Eq15,
+    /// ncps/LTC: a learned leak conductance g_l toward a learned v_l.
+    Ncps,
+}
+
+/// How the three ODE layers are advanced.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Schedule {
+    /// ncps-like: all layers advance together each unfold, reading the previous unfold's states.
+    Joint,
+    /// Layer 1 runs all unfolds, then layer 2 on layer 1's final state, then layer 3.
+    Sequential,
+}
+
+/// Which unfolds the regulariser of eq. 16 reads f and h from.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum PenaltyAt {
+    MeanOverUnfolds,
+    LastUnfold,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SmodeConfig {
+    /// Input module hidden sizes (paper: [64, 64] for vehicle/LQR, [256, 256, 256] for MuJoCo).
+    pub input_hidden: Vec<usize>,
+    pub input_activation: Activation,
+    /// Neurons per ODE layer, [n1, act_dim, act_dim] in the paper. Empty: [max(4, 2·act_dim), act_dim, act_dim].
+    pub neurons: Vec<usize>,
+    /// Semi-implicit Euler unfolds per call (paper: 6).
+    pub unfolds: usize,
+    /// Time covered by one call (paper: 1); Δt per unfold = elapsed_time / unfolds.
+    pub elapsed_time: f64,
+    /// Weight of the time-constant term E[Σ f] (eq. 16).
+    pub lambda1: f64,
+    /// Weight of the state-boundary term E[Σ h²] (eq. 16).
+    pub lambda2: f64,
+    pub leak: LeakMode,
+    pub schedule: Schedule,
+    pub penalty_at: PenaltyAt,
+    /// Spectral normalisation of the output layer (paper Table 4 ablates it).
+    pub spectral_norm: bool,
+    /// Reset the hidden state to zero at every call instead of carrying it within an episode
+    /// (what GOPS' LTC policy does), for comparison.
+    pub reset_state_every_step: bool,
+}
+
+impl Default for SmodeConfig {
+    fn default() -> Self {
+        SmodeConfig {
+            input_hidden: vec![64, 64],
+            input_activation: Activation::Gelu,
+            neurons: vec![],
+            unfolds: 6,
+            elapsed_time: 1.0,
+            lambda1: 1e-2,
+            lambda2: 1e-2,
+            leak: LeakMode::None,
+            schedule: Schedule::Joint,
+            penalty_at: PenaltyAt::MeanOverUnfolds,
+            spectral_norm: true,
+            reset_state_every_step: false,
+        }
+    }
+}
+
+impl SmodeConfig {
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        super::check_sizes("nets.smode.input_hidden", &self.input_hidden)?;
+        super::check_sizes("nets.smode.neurons", &self.neurons)?;
+        if !self.neurons.is_empty() && self.neurons.len() != 3 {
+            return Err(format!(
+                "nets.smode.neurons must list 3 layers (got {:?})",
+                self.neurons
+            ));
+        }
+        if self.unfolds == 0 || self.unfolds > 1000 {
+            return Err(format!(
+                "nets.smode.unfolds must be between 1 and 1000 (got {})",
+                self.unfolds
+            ));
+        }
+        if !(self.elapsed_time.is_finite() && self.elapsed_time > 0.0) {
+            return Err(format!(
+                "nets.smode.elapsed_time must be > 0 (got {})",
+                self.elapsed_time
+            ));
+        }
+        super::check_lambda("nets.smode.lambda1", self.lambda1)?;
+        super::check_lambda("nets.smode.lambda2", self.lambda2)
+    }
+
+    pub fn neurons_for(&self, act_dim: usize) -> Vec<usize> {
+        if self.neurons.is_empty() {
+            vec![(2 * act_dim).max(4), act_dim, act_dim]
+        } else {
+            self.neurons.clone()
+        }
+    }
+}
+
+/// ε in the denominator, as ncps.
+const EPS: f64 = 1e-8;
+
+/// A positive parameter stored raw and passed through softplus, initialised so that its
+/// *effective* value is uniform in [lo, hi] (the paper states the ranges as effective values).
+fn positive(
+    vb: &VarBuilder,
+    name: &str,
+    shape: &[usize],
+    lo: f64,
+    hi: f64,
+) -> candle_core::Result<Tensor> {
+    let existed = vb.contains_tensor(name);
+    let t = vb.get_with_hints(shape, name, Init::Uniform { lo, up: hi })?;
+    if existed {
+        return Ok(t);
+    }
+    let var = Var::from_tensor(&t)?;
+    let eff: Vec<f64> = t
+        .flatten_all()?
+        .to_dtype(candle_core::DType::F64)?
+        .to_vec1::<f64>()?;
+    let raw: Vec<f64> = eff.into_iter().map(inv_softplus).collect();
+    var.set(&Tensor::from_vec(raw, shape, t.device())?.to_dtype(t.dtype())?)?;
+    Ok(t)
+}
+
+/// One layer of smooth ODE neurons with n_pre presynaptic inputs and n_post neurons.
+pub struct SmoothLayer {
+    /// Synaptic weights w_ij (raw; effective = softplus), [n_pre, n_post].
+    w: Tensor,
+    /// Sigmoid slopes γ_ij, [n_pre, n_post].
+    gamma: Tensor,
+    /// Sigmoid centres μ_ij, [n_pre, n_post].
+    mu: Tensor,
+    /// Membrane capacitance C_m (raw), [n_post].
+    cm: Tensor,
+    /// Leak conductance (raw) and potential, [n_post]; used per `LeakMode`.
+    gleak: Option<Tensor>,
+    vleak: Option<Tensor>,
+    /// h: presynaptic state → n_post pre-activations of the bound g = tanh(h).
+    h: candle_nn::Linear,
+    leak: LeakMode,
+}
+
+/// Everything one unfold of one layer produces.
+struct LayerStep {
+    x: Tensor,
+    /// Σ_i f_i per sample, [B].
+    f_sum: Tensor,
+    /// Σ_i h_i² per sample, [B].
+    h2_sum: Tensor,
+}
+
+impl SmoothLayer {
+    pub fn new(
+        n_pre: usize,
+        n_post: usize,
+        leak: LeakMode,
+        vb: VarBuilder,
+    ) -> candle_core::Result<Self> {
+        // Initialisation ranges: the paper's (= ncps' _init_ranges).
+        let w = positive(&vb, "w", &[n_pre, n_post], 0.001, 1.0)?;
+        let gamma =
+            vb.get_with_hints((n_pre, n_post), "gamma", Init::Uniform { lo: 3.0, up: 8.0 })?;
+        let mu = vb.get_with_hints((n_pre, n_post), "mu", Init::Uniform { lo: 0.3, up: 0.8 })?;
+        let cm = positive(&vb, "cm", &[n_post], 0.4, 0.6)?;
+        let (gleak, vleak) = match leak {
+            LeakMode::None => (None, None),
+            LeakMode::Eq15 => (
+                None,
+                Some(vb.get_with_hints(n_post, "vleak", Init::Uniform { lo: -0.2, up: 0.2 })?),
+            ),
+            LeakMode::Ncps => (
+                Some(positive(&vb, "gleak", &[n_post], 0.001, 1.0)?),
+                Some(vb.get_with_hints(n_post, "vleak", Init::Uniform { lo: -0.2, up: 0.2 })?),
+            ),
+        };
+        let h = linear(n_pre, n_post, vb.pp("h"))?;
+        Ok(SmoothLayer {
+            w,
+            gamma,
+            mu,
+            cm,
+            gleak,
+            vleak,
+            h,
+            leak,
+        })
+    }
+
+    /// Synaptic drive S_i = Σ_j w_ij σ(γ_ij (x_j − μ_ij)), [B, n_post].
+    fn drive(&self, pre: &Tensor) -> candle_core::Result<Tensor> {
+        let pre = pre.unsqueeze(2)?; // [B, n_pre, 1]
+        let act =
+            candle_nn::ops::sigmoid(&pre.broadcast_sub(&self.mu)?.broadcast_mul(&self.gamma)?)?;
+        act.broadcast_mul(&softplus(&self.w)?)?.sum(1)
+    }
+
+    /// One fused semi-implicit Euler step (eq. 15). `h_pre` is h(pre) when already known.
+    fn step(
+        &self,
+        x: &Tensor,
+        pre: &Tensor,
+        h_pre: Option<&Tensor>,
+        cm_over_dt: &Tensor,
+    ) -> candle_core::Result<LayerStep> {
+        let s = self.drive(pre)?;
+        let h = match h_pre {
+            Some(h) => h.clone(),
+            None => self.h.forward(pre)?,
+        };
+        let g = h.tanh()?;
+        let cm = softplus(&self.cm)?;
+        let cm_t = cm_over_dt.broadcast_mul(&cm)?;
+        let mut num = (x.broadcast_mul(&cm_t)? + (&s * &g)?)?;
+        let mut den = s.broadcast_add(&cm_t)?;
+        match self.leak {
+            LeakMode::None => {}
+            LeakMode::Eq15 => {
+                let vl = self.vleak.as_ref().expect("eq15 has vleak");
+                num = num.broadcast_add(&(&cm * vl)?)?;
+                den = den.broadcast_add(&cm)?;
+            }
+            LeakMode::Ncps => {
+                let gl = softplus(self.gleak.as_ref().expect("ncps has gleak"))?;
+                let vl = self.vleak.as_ref().expect("ncps has vleak");
+                num = num.broadcast_add(&(&gl * vl)?)?;
+                den = den.broadcast_add(&gl)?;
+            }
+        }
+        let x_new = num.div(&(den + EPS)?)?;
+        // f_i = S_i / C_m_i: the inverse time constant of eq. 9/12.
+        let f_sum = s.broadcast_div(&cm)?.sum(D::Minus1)?;
+        let h2_sum = h.sqr()?.sum(D::Minus1)?;
+        Ok(LayerStep {
+            x: x_new,
+            f_sum,
+            h2_sum,
+        })
+    }
+
+    /// The bound g = tanh(h(pre)) for a batch of presynaptic states (for tests and plots).
+    pub fn bound(&self, pre: &Tensor) -> candle_core::Result<Tensor> {
+        self.h.forward(pre)?.tanh()
+    }
+}
+
+pub struct Smode {
+    input: Trunk,
+    layers: Vec<SmoothLayer>,
+    out: SnLinear,
+    neurons: Vec<usize>,
+    cfg: SmodeConfig,
+    head: Head,
+}
+
+impl Smode {
+    pub fn new(
+        cfg: &SmodeConfig,
+        obs_dim: usize,
+        act_dim: usize,
+        head: Head,
+        vb: VarBuilder,
+    ) -> candle_core::Result<Self> {
+        let input = Trunk::new(
+            obs_dim,
+            &cfg.input_hidden,
+            cfg.input_activation,
+            vb.pp("input"),
+        )?;
+        let neurons = cfg.neurons_for(act_dim);
+        let mut layers = Vec::new();
+        let mut n_pre = cfg.input_hidden.last().copied().unwrap_or(obs_dim);
+        for (l, &n) in neurons.iter().enumerate() {
+            layers.push(SmoothLayer::new(
+                n_pre,
+                n,
+                cfg.leak,
+                vb.pp(format!("ode{l}")),
+            )?);
+            n_pre = n;
+        }
+        let out = SnLinear::new(
+            n_pre,
+            head.out_dim(act_dim),
+            cfg.spectral_norm,
+            vb.pp("out"),
+        )?;
+        Ok(Smode {
+            input,
+            layers,
+            out,
+            neurons,
+            cfg: cfg.clone(),
+            head,
+        })
+    }
+
+    pub fn layers(&self) -> &[SmoothLayer] {
+        &self.layers
+    }
+
+    /// Features of the input module for a batch of observations.
+    pub fn features(&self, obs: &Tensor) -> candle_core::Result<Tensor> {
+        self.input.forward(obs)
+    }
+
+    /// Split a carried state [B, Σ n] into per-layer states.
+    fn split(&self, state: &Tensor) -> candle_core::Result<Vec<Tensor>> {
+        let mut xs = Vec::new();
+        let mut off = 0;
+        for &n in &self.neurons {
+            xs.push(state.narrow(1, off, n)?);
+            off += n;
+        }
+        Ok(xs)
+    }
+
+    /// Run the ODE module: returns the new per-layer states and (E[Σf], E[Σh²]).
+    pub fn ode(
+        &self,
+        feat: &Tensor,
+        state: Option<&Tensor>,
+    ) -> candle_core::Result<(Vec<Tensor>, Tensor, Tensor)> {
+        let b = feat.dim(0)?;
+        let (dt, dev) = (feat.dtype(), feat.device());
+        let mut xs = match state {
+            Some(s) if !self.cfg.reset_state_every_step => self.split(s)?,
+            _ => self
+                .neurons
+                .iter()
+                .map(|&n| Tensor::zeros((b, n), dt, dev))
+                .collect::<candle_core::Result<_>>()?,
+        };
+        let cm_over_dt =
+            Tensor::new(self.cfg.unfolds as f64 / self.cfg.elapsed_time, dev)?.to_dtype(dt)?;
+        // Layer 1's presynaptic input is constant over the unfolds, so h(feat) is computed once.
+        let h0 = self.layers[0].h.forward(feat)?;
+        let unfolds = self.cfg.unfolds;
+        let mut f_acc = Tensor::zeros(b, dt, dev)?;
+        let mut h_acc = Tensor::zeros(b, dt, dev)?;
+        let counts = |k: usize| match self.cfg.penalty_at {
+            PenaltyAt::MeanOverUnfolds => true,
+            PenaltyAt::LastUnfold => k + 1 == unfolds,
+        };
+        match self.cfg.schedule {
+            Schedule::Joint => {
+                for k in 0..unfolds {
+                    let mut next = Vec::with_capacity(xs.len());
+                    for (l, layer) in self.layers.iter().enumerate() {
+                        let (pre, hp) = if l == 0 {
+                            (feat, Some(&h0))
+                        } else {
+                            (&xs[l - 1], None)
+                        };
+                        let st = layer.step(&xs[l], pre, hp, &cm_over_dt)?;
+                        if counts(k) {
+                            f_acc = (f_acc + st.f_sum)?;
+                            h_acc = (h_acc + st.h2_sum)?;
+                        }
+                        next.push(st.x);
+                    }
+                    xs = next;
+                }
+            }
+            Schedule::Sequential => {
+                for l in 0..self.layers.len() {
+                    let pre = if l == 0 {
+                        feat.clone()
+                    } else {
+                        xs[l - 1].clone()
+                    };
+                    let hp = self.layers[l].h.forward(&pre)?;
+                    for k in 0..unfolds {
+                        let st = self.layers[l].step(&xs[l], &pre, Some(&hp), &cm_over_dt)?;
+                        if counts(k) {
+                            f_acc = (f_acc + st.f_sum)?;
+                            h_acc = (h_acc + st.h2_sum)?;
+                        }
+                        xs[l] = st.x;
+                    }
+                }
+            }
+        }
+        let n_counted = match self.cfg.penalty_at {
+            PenaltyAt::MeanOverUnfolds => unfolds as f64,
+            PenaltyAt::LastUnfold => 1.0,
+        };
+        let ef = (f_acc.mean_all()? / n_counted)?;
+        let eh = (h_acc.mean_all()? / n_counted)?;
+        Ok((xs, ef, eh))
+    }
+}
+
+impl Actor for Smode {
+    fn state_dim(&self) -> usize {
+        self.neurons.iter().sum()
+    }
+    fn head(&self) -> Head {
+        self.head
+    }
+    fn forward_raw(
+        &self,
+        obs: &Tensor,
+        state: Option<&Tensor>,
+        train: bool,
+    ) -> candle_core::Result<(Tensor, Option<Tensor>, Tensor)> {
+        let feat = self.features(obs)?;
+        let (xs, ef, eh) = self.ode(&feat, state)?;
+        let y = self.out.forward(xs.last().expect("3 layers"), train)?;
+        let penalty = ((ef * self.cfg.lambda1)? + (eh * self.cfg.lambda2)?)?; // eq. 16
+        Ok((y, Some(Tensor::cat(&xs, 1)?), penalty))
+    }
+}

@@ -1,0 +1,122 @@
+//! Run directories and crash-safe file writes. Every file smode writes goes through
+//! [`write_atomic`]: a temp file in the same directory, fsync, rename, so a reader never sees a
+//! half-written file and a crash leaves the previous version intact.
+
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use crate::{Error, Result};
+
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    let werr = |source| Error::Write {
+        path: path.to_path_buf(),
+        source,
+    };
+    let res = (|| {
+        let mut f = fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        fs::rename(&tmp, path)?;
+        if let Ok(d) = fs::File::open(dir) {
+            let _ = d.sync_all();
+        }
+        Ok(())
+    })();
+    if res.is_err() {
+        let _ = fs::remove_file(&tmp);
+    }
+    res.map_err(werr)
+}
+
+/// Seconds since the epoch formatted as UTC `YYYYmmdd-HHMMSS` (no date crate needed).
+pub fn utc_stamp(secs: u64) -> String {
+    let days = secs / 86_400;
+    let rem = secs % 86_400;
+    // Civil-from-days (Howard Hinnant's algorithm).
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + if m <= 2 { 1 } else { 0 };
+    format!(
+        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
+        rem / 3600,
+        (rem % 3600) / 60,
+        rem % 60
+    )
+}
+
+pub fn now_secs() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0)
+}
+
+/// Create a new, empty run directory `<out>/<base>` (with a suffix if taken).
+pub fn create_run_dir(out: &Path, base: &str) -> Result<PathBuf> {
+    fs::create_dir_all(out).map_err(|source| Error::Write {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    for i in 0..1000 {
+        let name = if i == 0 {
+            base.to_string()
+        } else {
+            format!("{base}-{i}")
+        };
+        let dir = out.join(name);
+        match fs::create_dir(&dir) {
+            Ok(()) => return Ok(dir),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(source) => return Err(Error::Write { path: dir, source }),
+        }
+    }
+    Err(Error::config(format!(
+        "too many runs named {base} in {}",
+        out.display()
+    )))
+}
+
+pub const CONFIG_FILE: &str = "config.yaml";
+pub const PROGRESS_FILE: &str = "progress.csv";
+pub const CHECKPOINT_DIR: &str = "checkpoints";
+
+/// The most recently created run under `out` (a directory holding config.yaml and a checkpoint).
+pub fn newest_run(out: &Path) -> Result<PathBuf> {
+    let rd = fs::read_dir(out).map_err(|source| Error::Read {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    let mut best: Option<(SystemTime, PathBuf)> = None;
+    for e in rd.flatten() {
+        let p = e.path();
+        let cfg = p.join(CONFIG_FILE);
+        if !p.join(CHECKPOINT_DIR).join("last.safetensors").is_file() {
+            continue;
+        }
+        if let Ok(t) = fs::metadata(&cfg).and_then(|m| m.modified()) {
+            if best.as_ref().is_none_or(|(bt, bp)| (t, &p) > (*bt, bp)) {
+                best = Some((t, p));
+            }
+        }
+    }
+    best.map(|(_, p)| p).ok_or_else(|| {
+        Error::config(format!(
+            "no finished run under {}; train one first (smode train) or pass --run <dir>",
+            out.display()
+        ))
+    })
+}
