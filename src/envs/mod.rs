@@ -1,6 +1,7 @@
 //! Environments. Agents always act in [-1, 1]^act_dim; each task maps that to its own bounds.
 
 pub mod lqr;
+pub mod mujoco;
 pub mod noise;
 
 use candle_core::Tensor;
@@ -53,7 +54,20 @@ pub trait Model: Send + Sync {
 }
 
 /// Names accepted by `--env`.
-pub const ENV_NAMES: &[&str] = &["lqr"];
+/// MuJoCo tasks (Gymnasium v5) also accept their Gymnasium ids, e.g. "Walker2d-v5".
+pub const ENV_NAMES: &[&str] = &[
+    "lqr",
+    "walker2d",
+    "hopper",
+    "humanoid",
+    "ant",
+    "reacher",
+    "pusher",
+    "inverted-double-pendulum",
+    "half-cheetah",
+    "inverted-pendulum",
+    "swimmer",
+];
 
 pub fn canonical_env(name: &str) -> Result<&'static str> {
     let lower = name.to_ascii_lowercase();
@@ -61,6 +75,11 @@ pub fn canonical_env(name: &str) -> Result<&'static str> {
         .iter()
         .copied()
         .find(|n| *n == lower)
+        .or_else(|| {
+            mujoco::Task::from_name(&lower)
+                .map(|t| t.name())
+                .filter(|n| ENV_NAMES.contains(n))
+        })
         .ok_or_else(|| Error::UnknownName {
             kind: "env",
             name: name.to_string(),
@@ -71,6 +90,8 @@ pub fn canonical_env(name: &str) -> Result<&'static str> {
 /// Default algorithm for each task.
 pub fn default_algo(env: &str) -> &'static str {
     match env {
+        "lqr" => "infadp",
+        e if mujoco::Task::from_name(e).is_some() => "dsac",
         _ => "infadp",
     }
 }
@@ -80,7 +101,10 @@ pub fn make_env(name: &str, cfg: &crate::scenario::EnvConfig) -> Result<Box<dyn 
         "lqr" => Ok(Box::new(lqr::Lqr::new(lqr::LqrConfig::from_env_config(
             cfg,
         )?))),
-        _ => unreachable!("canonical_env returns only known names"),
+        other => match mujoco::Task::from_name(other) {
+            Some(task) => Ok(Box::new(mujoco::MjEnv::new(task)?)),
+            None => unreachable!("canonical_env returns only known names"),
+        },
     }
 }
 

@@ -1,0 +1,323 @@
+//! MuJoCo tasks through mujoco-rs, step for step the same as Gymnasium 1.4.0's v5 environments.
+//!
+//! Ground truth: Gymnasium 1.4.0 `gymnasium/envs/mujoco/mujoco_env.py` (the shared core: frame
+//! skip, `mj_rnePostConstraint` after the frame loop, `set_state` = write qpos/qvel + `mj_forward`,
+//! `reset` = `mj_resetData` + the task's `reset_model`) and one `*_v5.py` file per task (see
+//! [`tasks`]). Episode limits are the `max_episode_steps` of `gymnasium/envs/__init__.py`; as with
+//! Gymnasium's `TimeLimit` wrapper, `truncated` is set on the step that reaches the limit.
+//!
+//! Actions: [`Env::step`] takes the agent's action in [-1, 1]^act_dim, clips it and maps it
+//! affinely onto the actuators' `ctrlrange`; [`MjEnv::step_raw`] takes an action in the task's own
+//! units, exactly as Gymnasium's `step` does (MuJoCo clamps the control to `ctrlrange`, the
+//! control cost uses the action as given).
+//!
+//! Physics faults (NaN/inf in qpos, qvel or the observation, or any MuJoCo warning raised during
+//! the step, e.g. the "bad QACC" auto-reset) end the episode: the step returns `terminated = true`,
+//! non-finite observation entries and rewards are replaced by 0, and [`MjEnv::faults`] counts it.
+
+pub mod rollout;
+pub mod tasks;
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use mujoco_rs::prelude::{MjData, MjModel, MjtObjBase};
+use rand::rngs::StdRng;
+
+use super::{Env, Step};
+use crate::{Error, Result};
+
+pub use tasks::Task;
+
+/// Directory with Gymnasium's model XMLs: `$SMODE_ASSETS_DIR` at run time if set, else the
+/// directory `tools/setup.sh` provisions (baked in at build time).
+pub fn assets_dir() -> PathBuf {
+    match std::env::var_os("SMODE_ASSETS_DIR") {
+        Some(d) if !d.is_empty() => PathBuf::from(d),
+        _ => PathBuf::from(env!("SMODE_ASSETS_DIR")),
+    }
+}
+
+/// A Gymnasium v5 MuJoCo task.
+pub struct MjEnv {
+    task: Task,
+    model: Arc<MjModel>,
+    data: MjData<Arc<MjModel>>,
+    ids: tasks::Ids,
+    nq: usize,
+    nv: usize,
+    nu: usize,
+    ctrl_low: Vec<f64>,
+    ctrl_high: Vec<f64>,
+    init_qpos: Vec<f64>,
+    init_qvel: Vec<f64>,
+    dt: f64,
+    t: usize,
+    faults: u64,
+}
+
+impl MjEnv {
+    /// Load the task's XML from [`assets_dir`].
+    pub fn new(task: Task) -> Result<Self> {
+        let dir = assets_dir();
+        let path = dir.join(task.xml());
+        if !path.is_file() {
+            return Err(Error::config(format!(
+                "MuJoCo model {} not found (assets dir {}); run tools/setup.sh or set SMODE_ASSETS_DIR",
+                path.display(),
+                dir.display()
+            )));
+        }
+        let model = MjModel::from_xml(&path).map_err(|e| {
+            Error::config(format!(
+                "cannot load MuJoCo model {}: {e:?}",
+                path.display()
+            ))
+        })?;
+        let model = Arc::new(model);
+        let nq = model.nq() as usize;
+        let nv = model.nv() as usize;
+        let nu = model.nu() as usize;
+        let (ctrl_low, ctrl_high): (Vec<f64>, Vec<f64>) = model
+            .actuator_ctrlrange()
+            .iter()
+            .map(|r| (r[0], r[1]))
+            .unzip();
+        let ids = tasks::Ids::resolve(task, &|name| {
+            model
+                .name_to_id(MjtObjBase::mjOBJ_BODY, name)
+                .ok_or_else(|| {
+                    Error::config(format!(
+                        "MuJoCo model {} has no body '{name}'",
+                        path.display()
+                    ))
+                })
+        })?;
+        let dt = model.opt().timestep * task.frame_skip() as f64;
+        let mut data = MjData::new(model.clone());
+        // Gymnasium's init_qpos / init_qvel: the data right after mj_makeData (qpos0, zeros).
+        let init_qpos = data.qpos().to_vec();
+        let init_qvel = data.qvel().to_vec();
+        data.forward();
+        Ok(MjEnv {
+            task,
+            model,
+            data,
+            ids,
+            nq,
+            nv,
+            nu,
+            ctrl_low,
+            ctrl_high,
+            init_qpos,
+            init_qvel,
+            dt,
+            t: 0,
+            faults: 0,
+        })
+    }
+
+    pub fn task(&self) -> Task {
+        self.task
+    }
+
+    pub fn nq(&self) -> usize {
+        self.nq
+    }
+
+    pub fn nv(&self) -> usize {
+        self.nv
+    }
+
+    /// Control period: timestep × frame_skip.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// The actuators' ctrlrange (the units of [`MjEnv::step_raw`]).
+    pub fn ctrl_range(&self) -> (&[f64], &[f64]) {
+        (&self.ctrl_low, &self.ctrl_high)
+    }
+
+    /// Number of steps that ended in a physics fault since construction.
+    pub fn faults(&self) -> u64 {
+        self.faults
+    }
+
+    pub fn qpos(&self) -> &[f64] {
+        self.data.qpos()
+    }
+
+    pub fn qvel(&self) -> &[f64] {
+        self.data.qvel()
+    }
+
+    /// The observation of the current state (what reset / step return).
+    pub fn observe(&self) -> Vec<f64> {
+        tasks::observe(self.task, &self.ids, &self.model, &self.data)
+    }
+
+    /// Gymnasium's reset from a given state: `mj_resetData`, write qpos/qvel, `mj_forward`, and
+    /// restart the episode clock. Lengths must match nq / nv; values must be finite.
+    pub fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<()> {
+        let name = self.task.name();
+        if qpos.len() != self.nq || qvel.len() != self.nv {
+            return Err(Error::config(format!(
+                "{name}: state needs {} qpos and {} qvel values, got {} and {}",
+                self.nq,
+                self.nv,
+                qpos.len(),
+                qvel.len()
+            )));
+        }
+        if let Some(i) = qpos.iter().position(|v| !v.is_finite()) {
+            return Err(Error::config(format!(
+                "{name}: qpos[{i}] is not finite ({})",
+                qpos[i]
+            )));
+        }
+        if let Some(i) = qvel.iter().position(|v| !v.is_finite()) {
+            return Err(Error::config(format!(
+                "{name}: qvel[{i}] is not finite ({})",
+                qvel[i]
+            )));
+        }
+        self.data.reset();
+        self.data.qpos_mut().copy_from_slice(qpos);
+        self.data.qvel_mut().copy_from_slice(qvel);
+        self.data.forward();
+        self.t = 0;
+        Ok(())
+    }
+
+    /// One Gymnasium `step` with the action in the task's own units (ctrlrange).
+    pub fn step_raw(&mut self, ctrl: &[f64]) -> Result<Step> {
+        if ctrl.len() != self.nu {
+            return Err(Error::config(format!(
+                "{}: action needs {} values, got {}",
+                self.task.name(),
+                self.nu,
+                ctrl.len()
+            )));
+        }
+        if let Some(i) = ctrl.iter().position(|v| !v.is_finite()) {
+            return Err(Error::Physics {
+                env: self.task.name().into(),
+                msg: format!("non-finite action[{i}] = {}", ctrl[i]),
+            });
+        }
+        let before = tasks::position(self.task, &self.ids, &self.model, &self.data);
+        let warnings_before = self.warning_counts();
+        let time_before = self.data.time();
+
+        self.data.ctrl_mut().copy_from_slice(ctrl);
+        for _ in 0..self.task.frame_skip() {
+            self.data.step();
+        }
+        self.data.rne_post_constraint();
+        self.t += 1;
+
+        let after = tasks::position(self.task, &self.ids, &self.model, &self.data);
+        let velocity = [
+            (after[0] - before[0]) / self.dt,
+            (after[1] - before[1]) / self.dt,
+        ];
+        let mut obs = self.observe();
+        let (mut reward, mut terminated) = tasks::reward(
+            self.task,
+            &self.ids,
+            &self.model,
+            &self.data,
+            &obs,
+            velocity,
+            ctrl,
+        );
+        let fault = self.warning_counts() != warnings_before
+            || self.data.time() < time_before
+            || self.data.qpos().iter().any(|v| !v.is_finite())
+            || self.data.qvel().iter().any(|v| !v.is_finite())
+            || obs.iter().any(|v| !v.is_finite())
+            || !reward.is_finite();
+        if fault {
+            self.faults += 1;
+            terminated = true;
+            obs.iter_mut()
+                .filter(|v| !v.is_finite())
+                .for_each(|v| *v = 0.0);
+            if !reward.is_finite() {
+                reward = 0.0;
+            }
+        }
+        Ok(Step {
+            obs,
+            reward,
+            terminated,
+            truncated: self.t >= self.task.max_steps(),
+        })
+    }
+
+    fn warning_counts(&self) -> Vec<i32> {
+        self.data.warning().iter().map(|w| w.number).collect()
+    }
+
+    /// Map an agent action in [-1, 1] (clipped) onto the ctrlrange.
+    pub fn scale_action(&self, action: &[f64]) -> Vec<f64> {
+        action
+            .iter()
+            .zip(self.ctrl_low.iter().zip(&self.ctrl_high))
+            .map(|(&a, (&lo, &hi))| lo + (a.clamp(-1.0, 1.0) + 1.0) * 0.5 * (hi - lo))
+            .collect()
+    }
+}
+
+impl Env for MjEnv {
+    fn name(&self) -> &str {
+        self.task.name()
+    }
+    fn obs_dim(&self) -> usize {
+        tasks::obs_dim(self.task, self.nq, self.nv, self.model.nbody() as usize)
+    }
+    fn act_dim(&self) -> usize {
+        self.nu
+    }
+    fn state_dim(&self) -> usize {
+        self.nq + self.nv
+    }
+    fn max_steps(&self) -> usize {
+        self.task.max_steps()
+    }
+
+    fn reset(&mut self, rng: &mut StdRng) -> Vec<f64> {
+        let (qpos, qvel) = tasks::reset_state(self.task, &self.init_qpos, &self.init_qvel, rng);
+        // Lengths come from the model and the noise is finite, so this cannot fail.
+        if let Err(e) = self.set_state(&qpos, &qvel) {
+            unreachable!("reset state is valid by construction: {e}");
+        }
+        self.observe()
+    }
+
+    fn step(&mut self, action: &[f64]) -> Result<Step> {
+        if action.len() != self.nu {
+            return Err(Error::config(format!(
+                "{}: action needs {} values, got {}",
+                self.task.name(),
+                self.nu,
+                action.len()
+            )));
+        }
+        if let Some(i) = action.iter().position(|v| !v.is_finite()) {
+            return Err(Error::Physics {
+                env: self.task.name().into(),
+                msg: format!("non-finite action[{i}] = {}", action[i]),
+            });
+        }
+        let ctrl = self.scale_action(action);
+        self.step_raw(&ctrl)
+    }
+
+    fn true_state(&self) -> Vec<f64> {
+        let mut s = self.data.qpos().to_vec();
+        s.extend_from_slice(self.data.qvel());
+        s
+    }
+}

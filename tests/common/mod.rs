@@ -1,0 +1,86 @@
+//! Helpers shared by the network tests: finite-difference gradient checks in f64.
+#![allow(dead_code)]
+
+use candle_core::{DType, Device, Tensor, Var};
+use candle_nn::VarMap;
+use rand::Rng;
+use rand::rngs::StdRng;
+use smode::params::vars_with_prefix;
+
+pub type R<T> = candle_core::Result<T>;
+
+pub fn vals(t: &Tensor) -> Vec<f64> {
+    t.flatten_all()
+        .unwrap()
+        .to_dtype(DType::F64)
+        .unwrap()
+        .to_vec1::<f64>()
+        .unwrap()
+}
+
+pub fn randn(rng: &mut StdRng, shape: &[usize]) -> Tensor {
+    let n: usize = shape.iter().product();
+    let v: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+    Tensor::from_vec(v, shape, &Device::Cpu).unwrap()
+}
+
+pub fn set_elem(var: &Var, i: usize, x: f64) {
+    let mut v = vals(var.as_tensor());
+    v[i] = x;
+    var.set(&Tensor::from_vec(v, var.shape(), &Device::Cpu).unwrap())
+        .unwrap();
+}
+
+/// Compare the backward gradient of `loss` w.r.t. every variable of `map` and every extra
+/// variable (inputs) with central finite differences. Returns the number of entries checked.
+pub fn grad_check(
+    what: &str,
+    map: &VarMap,
+    extra: &[(&str, &Var)],
+    loss: &dyn Fn() -> R<Tensor>,
+) -> usize {
+    // Spectral-norm vectors are buffers, detached by design.
+    let mut vars: Vec<(String, Var)> = vars_with_prefix(map, "")
+        .into_iter()
+        .filter(|(n, _)| !smode::nets::layers::is_buffer(n))
+        .collect();
+    for (n, v) in extra {
+        vars.push((n.to_string(), (*v).clone()));
+    }
+    let l = loss().unwrap();
+    let grads = l.backward().unwrap();
+    let h = 1e-5;
+    let mut bad = Vec::new();
+    let mut checked = 0;
+    let mut nonzero = 0;
+    for (name, var) in &vars {
+        let g = match grads.get(var.as_tensor()) {
+            Some(g) => vals(g),
+            None => vec![0.0; var.elem_count()],
+        };
+        let base = vals(var.as_tensor());
+        for i in 0..base.len() {
+            set_elem(var, i, base[i] + h);
+            let lp = loss().unwrap().to_scalar::<f64>().unwrap();
+            set_elem(var, i, base[i] - h);
+            let lm = loss().unwrap().to_scalar::<f64>().unwrap();
+            set_elem(var, i, base[i]);
+            let fd = (lp - lm) / (2.0 * h);
+            checked += 1;
+            if fd.abs() > 1e-6 {
+                nonzero += 1;
+            }
+            if (g[i] - fd).abs() > 1e-5 * (g[i].abs() + fd.abs()) + 1e-8 {
+                bad.push(format!("{name}[{i}]: backward {} vs FD {fd}", g[i]));
+            }
+        }
+    }
+    assert!(
+        bad.is_empty(),
+        "{what}: {} of {checked} gradient entries disagree with finite differences:\n{}",
+        bad.len(),
+        bad.join("\n")
+    );
+    assert!(nonzero > 0, "{what}: all gradients are zero");
+    checked
+}
