@@ -14,9 +14,9 @@ pub struct Cli {
     /// Random seed (weights, environment, noise, replay); overrides the scenario's.
     #[arg(long, global = true)]
     pub seed: Option<u64>,
-    /// Directory that holds run directories.
-    #[arg(long, global = true, default_value = "runs")]
-    pub out: PathBuf,
+    /// Directory that holds run directories (default: runs); for `rollout`, the trace CSV to write.
+    #[arg(long, global = true)]
+    pub out: Option<PathBuf>,
     /// No progress output.
     #[arg(long, global = true)]
     pub quiet: bool,
@@ -33,6 +33,21 @@ pub enum Command {
     Train(TrainArgs),
     /// Evaluate a trained run; writes eval.csv and episodes.csv.
     Eval(EvalArgs),
+    /// Replay an action sequence on a MuJoCo task from a given state; writes a per-step trace.
+    Rollout(RolloutArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct RolloutArgs {
+    /// MuJoCo task (walker2d, hopper, ... or a Gymnasium id such as Walker2d-v5).
+    #[arg(long)]
+    pub env: String,
+    /// JSON file {"qpos": [...], "qvel": [...]}: the full MuJoCo state to start from.
+    #[arg(long)]
+    pub init_state: PathBuf,
+    /// CSV of actions, one row per step, act_dim columns in the task's own units, no header.
+    #[arg(long)]
+    pub actions: PathBuf,
 }
 
 #[derive(Args, Debug)]
@@ -83,4 +98,11 @@ pub struct EvalArgs {
     /// Which checkpoint: last or best.
     #[arg(long, default_value = "last")]
     pub checkpoint: String,
+}
+
+impl Cli {
+    /// The directory that holds run directories.
+    pub fn runs_dir(&self) -> PathBuf {
+        self.out.clone().unwrap_or_else(|| PathBuf::from("runs"))
+    }
 }

@@ -44,6 +44,36 @@ pub struct InfadpConfig {
     pub env_steps_per_update: u64,
     /// Std of the Gaussian exploration noise on the normalised action.
     pub explore_std: f64,
+    /// Recurrent actor state inside the model rollout: `zero` at every call (paper §3.1: zero
+    /// for every sample in training), or `carry` it from model step to model step (starting at
+    /// zero), so the rollout sees the filter dynamics the deployed policy has.
+    pub rollout_state: RolloutState,
+    /// Learning-rate schedule over the run: `constant` (GOPS) or `linear` decay to zero.
+    pub lr_schedule: LrSchedule,
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum RolloutState {
+    Zero,
+    Carry,
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum LrSchedule {
+    Constant,
+    Linear,
+}
+
+impl LrSchedule {
+    /// Learning-rate multiplier at `progress` ∈ [0, 1] of the run.
+    pub fn factor(&self, progress: f64) -> f64 {
+        match self {
+            LrSchedule::Constant => 1.0,
+            LrSchedule::Linear => (1.0 - progress).max(0.0),
+        }
+    }
 }
 
 impl Default for InfadpConfig {
@@ -62,6 +92,8 @@ impl Default for InfadpConfig {
             warmup_steps: 1000,
             env_steps_per_update: 8,
             explore_std: 0.2,
+            rollout_state: RolloutState::Zero,
+            lr_schedule: LrSchedule::Constant,
         }
     }
 }
@@ -213,11 +245,15 @@ impl Infadp {
         let mut ret = Tensor::zeros(b, DType::F32, dev)?;
         let mut penalty = Tensor::zeros((), DType::F32, dev)?;
         let mut discount = 1.0;
+        let mut actor_state: Option<Tensor> = None;
         for k in 0..self.cfg.forward_step {
-            // Training forwards start every sample from the zero recurrent state (paper §3.1).
-            let out = self.actor.forward(&obs, None, k == 0)?;
+            // Every sample starts from the zero recurrent state (paper §3.1).
+            let out = self.actor.forward(&obs, actor_state.as_ref(), k == 0)?;
             if k == 0 {
                 penalty = out.penalty;
+            }
+            if self.cfg.rollout_state == RolloutState::Carry {
+                actor_state = out.state;
             }
             let st = self.model.step(&state, &out.params)?;
             ret = (ret + ((&st.reward * &alive)? * discount)?)?;
@@ -230,6 +266,13 @@ impl Infadp {
         let v_end = self.critic_target.forward(&obs)?;
         let g = (ret + ((v_end * alive)? * discount)?)?;
         Ok((g, penalty))
+    }
+
+    /// Scale both learning rates by the schedule at `progress` ∈ [0, 1] of the run.
+    pub fn set_progress(&mut self, progress: f64) {
+        let f = self.cfg.lr_schedule.factor(progress);
+        self.actor_opt.lr = self.cfg.actor_lr * f;
+        self.critic_opt.lr = self.cfg.critic_lr * f;
     }
 
     pub fn update(&mut self, batch: &Batch) -> Result<[f64; 3]> {

@@ -171,6 +171,7 @@ pub fn train_infadp(sc: &Scenario, dir: &Path, quiet: bool) -> Result<TrainOutco
 
         if t > cfg.warmup_steps && t % cfg.env_steps_per_update == 0 {
             let batch = replay.sample(cfg.batch_size, &mut replay_rng)?;
+            agent.set_progress(t as f64 / sc.steps as f64);
             let m = agent.update(&batch)?;
             updates += 1;
             for (i, v) in m.iter().enumerate() {

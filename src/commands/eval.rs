@@ -20,10 +20,10 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
     let dir = match &a.run {
         Some(d) => d.clone(),
         None => {
-            let d = newest_run(&cli.out)?;
+            let d = newest_run(&cli.runs_dir())?;
             eprintln!(
                 "smode: evaluating the newest run under {}: {}",
-                cli.out.display(),
+                cli.runs_dir().display(),
                 d.display()
             );
             d

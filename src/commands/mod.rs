@@ -1,6 +1,7 @@
 //! Subcommands: each wires library parts together; the maths lives in nets/, algos/, envs/.
 
 mod eval;
+mod rollout;
 mod train;
 
 use anyhow::Result;
@@ -11,5 +12,6 @@ pub fn run(cli: Cli) -> Result<()> {
     match &cli.command {
         Command::Train(a) => train::run(&cli, a),
         Command::Eval(a) => eval::run(&cli, a),
+        Command::Rollout(a) => rollout::run(&cli, a),
     }
 }

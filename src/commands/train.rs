@@ -50,10 +50,10 @@ pub fn run(cli: &Cli, a: &TrainArgs) -> Result<()> {
             utc_stamp(now_secs())
         ),
     };
-    let dir = create_run_dir(&cli.out, &base).with_context(|| {
+    let dir = create_run_dir(&cli.runs_dir(), &base).with_context(|| {
         format!(
             "cannot create a run directory under {}; pass a writable --out",
-            cli.out.display()
+            cli.runs_dir().display()
         )
     })?;
     write_atomic(&dir.join(CONFIG_FILE), sc.to_yaml().as_bytes())?;

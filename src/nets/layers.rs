@@ -143,6 +143,12 @@ impl SnLinear {
         })
     }
 
+    /// Start the bias at zero instead of PyTorch's U(±1/√fan_in): with a narrow input (the last
+    /// ODE layer has act_dim neurons) the default range is ±1, a large constant initial action.
+    pub fn zero_bias(&self) -> candle_core::Result<()> {
+        Var::from_tensor(&self.bias)?.set(&self.bias.zeros_like()?)
+    }
+
     pub fn forward(&self, x: &Tensor, train: bool) -> candle_core::Result<Tensor> {
         let w = if self.enabled {
             if train {

@@ -79,6 +79,8 @@ pub struct SmodeConfig {
     pub penalty_at: PenaltyAt,
     /// Spectral normalisation of the output layer (paper Table 4 ablates it).
     pub spectral_norm: bool,
+    /// Initialise the output layer's bias at zero (true) or with PyTorch's default range.
+    pub zero_output_bias: bool,
     /// Reset the hidden state to zero at every call instead of carrying it within an episode
     /// (what GOPS' LTC policy does), for comparison.
     pub reset_state_every_step: bool,
@@ -98,6 +100,7 @@ impl Default for SmodeConfig {
             schedule: Schedule::Joint,
             penalty_at: PenaltyAt::MeanOverUnfolds,
             spectral_norm: true,
+            zero_output_bias: false,
             reset_state_every_step: false,
         }
     }
@@ -183,6 +186,24 @@ pub struct SmoothLayer {
     leak: LeakMode,
 }
 
+/// A layer's parameters in the form the update uses.
+struct Effective {
+    w: Tensor,
+    cm_t: Tensor,
+    leak_num: Option<Tensor>,
+    /// C_m/Δt + g_l + ε
+    den: Tensor,
+    /// 1/C_m as a column [n_post, 1]
+    inv_cm: Tensor,
+}
+
+/// Terms of the update that depend only on the presynaptic state.
+struct Pre {
+    s: Tensor,
+    h: Tensor,
+    g: Tensor,
+}
+
 /// Everything one unfold of one layer produces.
 struct LayerStep {
     x: Tensor,
@@ -229,49 +250,62 @@ impl SmoothLayer {
         })
     }
 
-    /// Synaptic drive S_i = Σ_j w_ij σ(γ_ij (x_j − μ_ij)), [B, n_post].
-    fn drive(&self, pre: &Tensor) -> candle_core::Result<Tensor> {
-        let pre = pre.unsqueeze(2)?; // [B, n_pre, 1]
-        let act =
-            candle_nn::ops::sigmoid(&pre.broadcast_sub(&self.mu)?.broadcast_mul(&self.gamma)?)?;
-        act.broadcast_mul(&softplus(&self.w)?)?.sum(1)
-    }
-
-    /// One fused semi-implicit Euler step (eq. 15). `h_pre` is h(pre) when already known.
-    fn step(
-        &self,
-        x: &Tensor,
-        pre: &Tensor,
-        h_pre: Option<&Tensor>,
-        cm_over_dt: &Tensor,
-    ) -> candle_core::Result<LayerStep> {
-        let s = self.drive(pre)?;
-        let h = match h_pre {
-            Some(h) => h.clone(),
-            None => self.h.forward(pre)?,
-        };
-        let g = h.tanh()?;
+    /// Positive and derived parameters, computed once per forward rather than once per unfold.
+    fn effective(&self, cm_over_dt: &Tensor) -> candle_core::Result<Effective> {
+        let w = softplus(&self.w)?;
         let cm = softplus(&self.cm)?;
         let cm_t = cm_over_dt.broadcast_mul(&cm)?;
-        let mut num = (x.broadcast_mul(&cm_t)? + (&s * &g)?)?;
-        let mut den = s.broadcast_add(&cm_t)?;
-        match self.leak {
-            LeakMode::None => {}
+        let (leak_num, leak_den) = match self.leak {
+            LeakMode::None => (None, cm_t.clone()),
             LeakMode::Eq15 => {
                 let vl = self.vleak.as_ref().expect("eq15 has vleak");
-                num = num.broadcast_add(&(&cm * vl)?)?;
-                den = den.broadcast_add(&cm)?;
+                (Some((&cm * vl)?), (&cm_t + &cm)?)
             }
             LeakMode::Ncps => {
                 let gl = softplus(self.gleak.as_ref().expect("ncps has gleak"))?;
                 let vl = self.vleak.as_ref().expect("ncps has vleak");
-                num = num.broadcast_add(&(&gl * vl)?)?;
-                den = den.broadcast_add(&gl)?;
+                (Some((&gl * vl)?), (&cm_t + &gl)?)
             }
+        };
+        let inv_cm = cm.recip()?.unsqueeze(1)?;
+        Ok(Effective {
+            w,
+            cm_t,
+            leak_num,
+            den: (leak_den + EPS)?,
+            inv_cm,
+        })
+    }
+
+    /// Synaptic drive S_i = Σ_j w_ij σ(γ_ij (x_j − μ_ij)), [B, n_post].
+    fn drive(&self, pre: &Tensor, e: &Effective) -> candle_core::Result<Tensor> {
+        let pre = pre.unsqueeze(2)?; // [B, n_pre, 1]
+        let act =
+            candle_nn::ops::sigmoid(&pre.broadcast_sub(&self.mu)?.broadcast_mul(&self.gamma)?)?;
+        act.broadcast_mul(&e.w)?.sum(1)
+    }
+
+    /// What depends only on the presynaptic state: the drive S, h and g = tanh(h).
+    fn presynaptic(&self, pre: &Tensor, e: &Effective) -> candle_core::Result<Pre> {
+        let h = self.h.forward(pre)?;
+        Ok(Pre {
+            s: self.drive(pre, e)?,
+            g: h.tanh()?,
+            h,
+        })
+    }
+
+    /// One fused semi-implicit Euler step (eq. 15) from state x given the presynaptic terms.
+    fn step(&self, x: &Tensor, p: &Pre, e: &Effective) -> candle_core::Result<LayerStep> {
+        let (s, h, g) = (&p.s, &p.h, &p.g);
+        // (C_m/Δt·x + g_l·v_l + S·g) / (C_m/Δt + g_l + S + ε)
+        let mut num = (x.broadcast_mul(&e.cm_t)? + (s * g)?)?;
+        if let Some(l) = &e.leak_num {
+            num = num.broadcast_add(l)?;
         }
-        let x_new = num.div(&(den + EPS)?)?;
-        // f_i = S_i / C_m_i: the inverse time constant of eq. 9/12.
-        let f_sum = s.broadcast_div(&cm)?.sum(D::Minus1)?;
+        let x_new = num.div(&s.broadcast_add(&e.den)?)?;
+        // f_i = S_i / C_m_i: the inverse time constant of eq. 9/12; Σ_i f_i as one matmul.
+        let f_sum = s.matmul(&e.inv_cm)?.squeeze(1)?;
         let h2_sum = h.sqr()?.sum(D::Minus1)?;
         Ok(LayerStep {
             x: x_new,
@@ -327,6 +361,9 @@ impl Smode {
             cfg.spectral_norm,
             vb.pp("out"),
         )?;
+        if cfg.zero_output_bias {
+            out.zero_bias()?;
+        }
         Ok(Smode {
             input,
             layers,
@@ -375,8 +412,11 @@ impl Smode {
         };
         let cm_over_dt =
             Tensor::new(self.cfg.unfolds as f64 / self.cfg.elapsed_time, dev)?.to_dtype(dt)?;
-        // Layer 1's presynaptic input is constant over the unfolds, so h(feat) is computed once.
-        let h0 = self.layers[0].h.forward(feat)?;
+        let eff = self
+            .layers
+            .iter()
+            .map(|l| l.effective(&cm_over_dt))
+            .collect::<candle_core::Result<Vec<_>>>()?;
         let unfolds = self.cfg.unfolds;
         let mut f_acc = Tensor::zeros(b, dt, dev)?;
         let mut h_acc = Tensor::zeros(b, dt, dev)?;
@@ -386,15 +426,16 @@ impl Smode {
         };
         match self.cfg.schedule {
             Schedule::Joint => {
+                // Layer 1's input is constant over the unfolds: its drive and bound once.
+                let pre0 = self.layers[0].presynaptic(feat, &eff[0])?;
                 for k in 0..unfolds {
                     let mut next = Vec::with_capacity(xs.len());
                     for (l, layer) in self.layers.iter().enumerate() {
-                        let (pre, hp) = if l == 0 {
-                            (feat, Some(&h0))
+                        let st = if l == 0 {
+                            layer.step(&xs[0], &pre0, &eff[0])?
                         } else {
-                            (&xs[l - 1], None)
+                            layer.step(&xs[l], &layer.presynaptic(&xs[l - 1], &eff[l])?, &eff[l])?
                         };
-                        let st = layer.step(&xs[l], pre, hp, &cm_over_dt)?;
                         if counts(k) {
                             f_acc = (f_acc + st.f_sum)?;
                             h_acc = (h_acc + st.h2_sum)?;
@@ -406,14 +447,10 @@ impl Smode {
             }
             Schedule::Sequential => {
                 for l in 0..self.layers.len() {
-                    let pre = if l == 0 {
-                        feat.clone()
-                    } else {
-                        xs[l - 1].clone()
-                    };
-                    let hp = self.layers[l].h.forward(&pre)?;
+                    let pre = if l == 0 { feat } else { &xs[l - 1] };
+                    let p = self.layers[l].presynaptic(pre, &eff[l])?;
                     for k in 0..unfolds {
-                        let st = self.layers[l].step(&xs[l], &pre, Some(&hp), &cm_over_dt)?;
+                        let st = self.layers[l].step(&xs[l], &p, &eff[l])?;
                         if counts(k) {
                             f_acc = (f_acc + st.f_sum)?;
                             h_acc = (h_acc + st.h2_sum)?;

@@ -1,0 +1,485 @@
+//! End-to-end tests of the `smode` binary: LQR training against the Riccati optimum, noise
+//! raising the fluctuation ratio, seed reproducibility, and one-line errors for bad input.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+
+fn smode(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_smode"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("run smode")
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn read_csv(path: &Path) -> Vec<BTreeMap<String, String>> {
+    let mut r = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let h = r.headers().unwrap().clone();
+    r.records()
+        .map(|rec| {
+            h.iter()
+                .zip(rec.unwrap().iter())
+                .map(|(k, v)| (k.to_string(), v.to_string()))
+                .collect()
+        })
+        .collect()
+}
+
+fn f(row: &BTreeMap<String, String>, k: &str) -> f64 {
+    row[k]
+        .parse()
+        .unwrap_or_else(|_| panic!("column {k} = {:?}", row[k]))
+}
+
+/// One LQR training run shared by the tests that need a trained policy.
+fn trained() -> &'static (tempfile::TempDir, PathBuf) {
+    static RUN: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
+    RUN.get_or_init(|| {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("runs");
+        let scen = root().join("scenarios/lqr-infadp.yaml");
+        let o = smode(
+            &[
+                "train",
+                "--scenario",
+                scen.to_str().unwrap(),
+                "--env",
+                "lqr",
+                "--net",
+                "mlp",
+                "--seed",
+                "0",
+                "--quiet",
+                "--out",
+                out.to_str().unwrap(),
+                "--name",
+                "lqr-mlp",
+            ],
+            tmp.path(),
+        );
+        assert!(
+            o.status.success(),
+            "training failed: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let dir = out.join("lqr-mlp");
+        (tmp, dir)
+    })
+}
+
+/// The optimal 200-step cost from x0 by the backward Riccati recursion, written here from the
+/// task's definition (p' = p + dt v + dt² u, v' = v + dt u, cost 2p² + v² + u²), independently
+/// of the training code and of smode::riccati.
+fn riccati_optimal_return(x0: [f64; 2]) -> f64 {
+    let dt = 0.05;
+    let (a, b) = ([[1.0, dt], [0.0, 1.0]], [dt * dt, dt]);
+    let mut p = [[0.0f64; 2]; 2];
+    for _ in 0..200 {
+        let pb = [
+            p[0][0] * b[0] + p[0][1] * b[1],
+            p[1][0] * b[0] + p[1][1] * b[1],
+        ];
+        let s = 1.0 + b[0] * pb[0] + b[1] * pb[1];
+        let k = [
+            (pb[0] * a[0][0] + pb[1] * a[1][0]) / s,
+            (pb[0] * a[0][1] + pb[1] * a[1][1]) / s,
+        ];
+        // closed loop A − B K; P ← Q + Kᵀ R K + (A − BK)ᵀ P (A − BK)
+        let c = [
+            [a[0][0] - b[0] * k[0], a[0][1] - b[0] * k[1]],
+            [a[1][0] - b[1] * k[0], a[1][1] - b[1] * k[1]],
+        ];
+        let mut np = [
+            [2.0 + k[0] * k[0], k[0] * k[1]],
+            [k[1] * k[0], 1.0 + k[1] * k[1]],
+        ];
+        for i in 0..2 {
+            for j in 0..2 {
+                for m in 0..2 {
+                    for n in 0..2 {
+                        np[i][j] += c[m][i] * p[m][n] * c[n][j];
+                    }
+                }
+            }
+        }
+        p = np;
+    }
+    -(p[0][0] * x0[0] * x0[0] + 2.0 * p[0][1] * x0[0] * x0[1] + p[1][1] * x0[1] * x0[1])
+}
+
+#[test]
+fn lqr_mlp_reaches_riccati_optimum_within_2_percent() {
+    let (tmp, dir) = trained();
+    let o = smode(
+        &[
+            "eval",
+            "--run",
+            dir.to_str().unwrap(),
+            "--noise",
+            "0",
+            "--episodes",
+            "50",
+        ],
+        tmp.path(),
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = read_csv(&dir.join("eval/gaussian-0/episodes.csv"));
+    assert_eq!(rows.len(), 50);
+    let (mut got, mut best) = (0.0, 0.0);
+    for r in &rows {
+        got += f(r, "return");
+        best += riccati_optimal_return([f(r, "init_state_0"), f(r, "init_state_1")]);
+        assert!(
+            (f(r, "optimal_return")
+                - riccati_optimal_return([f(r, "init_state_0"), f(r, "init_state_1")]))
+            .abs()
+                < 1e-9
+        );
+    }
+    let ratio = got / best; // both negative: ratio ≥ 1 means worse than optimal
+    assert!(
+        ratio >= 1.0 - 1e-9,
+        "a policy cannot beat the optimum: ratio {ratio}"
+    );
+    assert!(
+        ratio <= 1.02,
+        "TAR {got} is {:.2}% worse than the Riccati optimum {best}",
+        (ratio - 1.0) * 100.0
+    );
+}
+
+#[test]
+fn observation_noise_raises_the_fluctuation_ratio() {
+    let (tmp, dir) = trained();
+    let mut fl = Vec::new();
+    for noise in ["0", "0.1"] {
+        // No --run: the newest run under --out is evaluated, and the command says so.
+        let o = smode(
+            &[
+                "eval",
+                "--noise",
+                noise,
+                "--episodes",
+                "10",
+                "--out",
+                dir.parent().unwrap().to_str().unwrap(),
+            ],
+            tmp.path(),
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(String::from_utf8_lossy(&o.stderr).contains("newest run"));
+        let rows = read_csv(&dir.join(format!("eval/gaussian-{noise}/eval.csv")));
+        assert_eq!(rows[0]["noise_level"], noise);
+        fl.push(f(&rows[0], "fluctuation_mean"));
+    }
+    assert!(
+        fl[1] > fl[0],
+        "fluctuation at noise 0.1 ({}) not above noise 0 ({})",
+        fl[1],
+        fl[0]
+    );
+}
+
+#[test]
+fn same_seed_gives_identical_progress() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut csvs = Vec::new();
+    for name in ["a", "b"] {
+        let o = smode(
+            &[
+                "train",
+                "--env",
+                "lqr",
+                "--net",
+                "smode",
+                "--steps",
+                "1600",
+                "--seed",
+                "7",
+                "--quiet",
+                "--out",
+                "runs",
+                "--name",
+                name,
+                "--set",
+                "eval.interval=400",
+                "--set",
+                "infadp.warmup_steps=200",
+                "--set",
+                "eval.episodes=2",
+            ],
+            tmp.path(),
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let rows = read_csv(&tmp.path().join("runs").join(name).join("progress.csv"));
+        assert_eq!(rows.len(), 4);
+        csvs.push(
+            rows.into_iter()
+                .map(|mut r| {
+                    r.remove("wall_s");
+                    r
+                })
+                .collect::<Vec<_>>(),
+        );
+    }
+    assert_eq!(csvs[0], csvs[1]);
+    assert!(tmp.path().join("runs/a/config.yaml").is_file());
+    assert!(
+        tmp.path()
+            .join("runs/a/checkpoints/last.safetensors")
+            .is_file()
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// Bad input: non-zero exit, one line on stderr naming the problem, no panic, nothing changed.
+
+fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
+    let mut m = BTreeMap::new();
+    fn walk(d: &Path, m: &mut BTreeMap<PathBuf, Vec<u8>>) {
+        let Ok(rd) = std::fs::read_dir(d) else { return };
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                m.insert(p.clone(), vec![]);
+                walk(&p, m);
+            } else {
+                m.insert(p.clone(), std::fs::read(&p).unwrap_or_default());
+            }
+        }
+    }
+    walk(dir, &mut m);
+    m
+}
+
+/// Run `args` in `cwd` and check the failure contract; `expect` must appear in the message.
+fn fails(args: &[&str], cwd: &Path, expect: &str) {
+    let before = snapshot(cwd);
+    let o = smode(args, cwd);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{args:?} succeeded");
+    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(
+        lines.len(),
+        1,
+        "{args:?}: expected one line on stderr, got:\n{err}"
+    );
+    assert!(
+        lines[0].contains(expect),
+        "{args:?}: '{}' does not mention '{expect}'",
+        lines[0]
+    );
+    assert_eq!(before, snapshot(cwd), "{args:?} changed files");
+}
+
+fn scratch() -> tempfile::TempDir {
+    let t = tempfile::tempdir().unwrap();
+    std::fs::create_dir(t.path().join("runs")).unwrap();
+    t
+}
+
+#[test]
+fn unknown_names_list_the_valid_ones() {
+    let t = scratch();
+    fails(
+        &["train", "--env", "cartpole"],
+        t.path(),
+        "unknown env 'cartpole'; valid: lqr",
+    );
+    fails(
+        &["train", "--net", "transformer"],
+        t.path(),
+        "unknown net 'transformer'; valid: mlp, lipsnet, ltc, smode",
+    );
+    fails(
+        &["train", "--algo", "ppo"],
+        t.path(),
+        "unknown algo 'ppo'; valid:",
+    );
+    fails(&["train", "--noise-kind", "pink"], t.path(), "noise");
+}
+
+#[test]
+fn bad_scenarios_are_rejected() {
+    let t = scratch();
+    let p = |name: &str, text: &str| {
+        let path = t.path().join(name);
+        std::fs::write(&path, text).unwrap();
+        path.to_str().unwrap().to_string()
+    };
+    let malformed = p("malformed.yaml", "env: lqr\nnet: [mlp\n");
+    let unknown = p(
+        "unknown.yaml",
+        "env: lqr\ninfadp:\n  gamma: 0.9\n  gama: 0.9\n",
+    );
+    let wrong_type = p("type.yaml", "steps: many\n");
+    let list = p("list.yaml", "- a\n- b\n");
+    let zero = p("zero.yaml", "nets:\n  mlp:\n    hidden: [0, 64]\n");
+    fails(
+        &["train", "--scenario", &malformed],
+        t.path(),
+        "malformed.yaml: malformed YAML",
+    );
+    fails(
+        &["train", "--scenario", &unknown],
+        t.path(),
+        "unknown field `gama`",
+    );
+    fails(&["train", "--scenario", &unknown], t.path(), "unknown.yaml");
+    fails(&["train", "--scenario", &wrong_type], t.path(), "steps");
+    fails(&["train", "--scenario", &list], t.path(), "mapping");
+    fails(&["train", "--scenario", &zero], t.path(), "nets.mlp.hidden");
+    fails(
+        &["train", "--scenario", "missing.yaml"],
+        t.path(),
+        "missing.yaml",
+    );
+    fails(&["train", "--scenario", "runs"], t.path(), "runs");
+}
+
+#[test]
+fn impossible_values_are_rejected() {
+    let t = scratch();
+    fails(
+        &["train", "--noise=-0.1"],
+        t.path(),
+        "noise level must be a finite number >= 0",
+    );
+    fails(&["train", "--noise", "NaN"], t.path(), "noise level");
+    fails(
+        &["train", "--steps", "0"],
+        t.path(),
+        "steps must be at least 1",
+    );
+    fails(
+        &["train", "--set", "infadp.gamma=2"],
+        t.path(),
+        "infadp.gamma",
+    );
+    fails(
+        &["train", "--set", "infadp.batch_size=0"],
+        t.path(),
+        "infadp.batch_size",
+    );
+    fails(
+        &["train", "--set", "nets.smode.unfolds=0"],
+        t.path(),
+        "unfolds",
+    );
+    fails(&["train", "--set", "noequals"], t.path(), "KEY=VALUE");
+    fails(&["train", "--threads", "0"], t.path(), "--threads");
+    fails(
+        &["eval", "--run", "runs", "--episodes", "0"],
+        t.path(),
+        "--episodes",
+    );
+}
+
+#[test]
+fn unwritable_out_directory_is_reported() {
+    let t = scratch();
+    std::fs::write(t.path().join("afile"), "x").unwrap();
+    fails(
+        &["train", "--steps", "10", "--out", "afile/runs"],
+        t.path(),
+        "--out",
+    );
+}
+
+#[test]
+fn missing_runs_and_checkpoints_are_reported() {
+    let t = scratch();
+    fails(&["eval", "--run", "runs/nope"], t.path(), "does not exist");
+    fails(&["eval"], t.path(), "no finished run under runs");
+    std::fs::create_dir_all(t.path().join("runs/half/checkpoints")).unwrap();
+    std::fs::write(t.path().join("runs/half/config.yaml"), "env: lqr\n").unwrap();
+    fails(
+        &["eval", "--run", "runs/half"],
+        t.path(),
+        "last.safetensors is missing",
+    );
+    fails(
+        &["eval", "--run", "runs/half", "--checkpoint", "middle"],
+        t.path(),
+        "use last or best",
+    );
+    fails(
+        &["eval", "--run", "runs"],
+        t.path(),
+        "not an smode run directory",
+    );
+}
+
+#[test]
+fn mismatched_or_damaged_checkpoints_are_reported() {
+    let (_tmp, trained_dir) = trained();
+    let t = scratch();
+    let copy = |name: &str| {
+        let d = t.path().join("runs").join(name);
+        std::fs::create_dir_all(d.join("checkpoints")).unwrap();
+        std::fs::copy(trained_dir.join("config.yaml"), d.join("config.yaml")).unwrap();
+        std::fs::copy(
+            trained_dir.join("checkpoints/last.safetensors"),
+            d.join("checkpoints/last.safetensors"),
+        )
+        .unwrap();
+        d
+    };
+    // Another network shape than the checkpoint was made for.
+    let d = copy("shape");
+    let cfg = std::fs::read_to_string(d.join("config.yaml")).unwrap();
+    let cfg = cfg.replacen(
+        "hidden:\n    - 64\n    - 64",
+        "hidden:\n    - 32\n    - 64",
+        1,
+    );
+    std::fs::write(d.join("config.yaml"), cfg).unwrap();
+    fails(
+        &["eval", "--run", "runs/shape"],
+        t.path(),
+        "has shape [64, 2] in the checkpoint but [32, 2] in the network",
+    );
+    // Another net.
+    let d = copy("net");
+    let cfg = std::fs::read_to_string(d.join("config.yaml"))
+        .unwrap()
+        .replacen("net: mlp", "net: smode", 1);
+    std::fs::write(d.join("config.yaml"), cfg).unwrap();
+    fails(
+        &["eval", "--run", "runs/net"],
+        t.path(),
+        "was made for net = mlp",
+    );
+    // Truncated file.
+    let d = copy("trunc");
+    let bytes = std::fs::read(d.join("checkpoints/last.safetensors")).unwrap();
+    std::fs::write(
+        d.join("checkpoints/last.safetensors"),
+        &bytes[..bytes.len() / 2],
+    )
+    .unwrap();
+    fails(
+        &["eval", "--run", "runs/trunc"],
+        t.path(),
+        "truncated or corrupted",
+    );
+    // Not a checkpoint at all.
+    let d = copy("garbage");
+    std::fs::write(
+        d.join("checkpoints/last.safetensors"),
+        b"hello world, not tensors",
+    )
+    .unwrap();
+    fails(
+        &["eval", "--run", "runs/garbage"],
+        t.path(),
+        "truncated or corrupted",
+    );
+}
