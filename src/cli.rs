@@ -33,8 +33,39 @@ pub enum Command {
     Train(TrainArgs),
     /// Evaluate a trained run; writes eval.csv and episodes.csv.
     Eval(EvalArgs),
+    /// Run the paper's ablations: a grid of variants x noise levels x seeds; writes ablation.csv,
+    /// summary.md and ablation.png.
+    Ablate(AblateArgs),
     /// Replay an action sequence on a MuJoCo task from a given state; writes a per-step trace.
     Rollout(RolloutArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct AblateArgs {
+    /// Task (lqr; MuJoCo tasks once DSAC-T exists).
+    #[arg(long, default_value = "lqr")]
+    pub env: String,
+    /// regularisers (paper Fig. 3) or spectral-norm (paper Table 4).
+    #[arg(long, default_value = "regularisers")]
+    pub what: String,
+    /// Grid file (default: the built-in scenarios/ablation-<env>.yaml).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Parallel runs (default: the number of cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Seeds per cell (overrides the grid file).
+    #[arg(long)]
+    pub seeds: Option<u64>,
+    /// Noise levels, comma-separated (overrides the grid file).
+    #[arg(long, value_delimiter = ',')]
+    pub levels: Option<Vec<f64>>,
+    /// Environment steps per run (overrides the grid file).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Evaluation episodes per run (overrides the grid file).
+    #[arg(long)]
+    pub eval_episodes: Option<usize>,
 }
 
 #[derive(Args, Debug)]

@@ -4,6 +4,7 @@
 //! (see docs/architecture.md): [`envs::Env`] (+ [`envs::Model`] for model-based tasks),
 //! [`nets::Actor`], and the algorithms in [`algos`]. No algorithm knows which network it trains.
 
+pub mod ablation;
 pub mod algos;
 pub mod checkpoint;
 pub mod envs;
@@ -12,6 +13,7 @@ pub mod metrics;
 pub mod nets;
 pub mod optim;
 pub mod params;
+pub mod plot;
 pub mod progress;
 pub mod riccati;
 pub mod rundir;

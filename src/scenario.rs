@@ -84,40 +84,48 @@ impl Default for EvalConfig {
 }
 
 impl Scenario {
-    /// Read a scenario file, apply `key.path=value` overrides, validate.
+    /// Resolve a scenario: the task's built-in scenario (its paper settings, embedded from
+    /// `scenarios/`), then the file, then `key.path=value` overrides; unknown keys are errors.
     pub fn load(path: Option<&Path>, overrides: &[(String, String)]) -> Result<Scenario> {
-        let mut value = match path {
-            Some(p) => {
-                let text = std::fs::read_to_string(p).map_err(|source| Error::Read {
-                    path: p.to_path_buf(),
-                    source,
-                })?;
-                let mut v: Value = serde_yaml_ng::from_str(&text)
-                    .map_err(|e| Error::config(format!("{}: malformed YAML: {e}", p.display())))?;
-                v.apply_merge().map_err(|e| {
-                    Error::config(format!("{}: bad YAML merge key: {e}", p.display()))
-                })?;
-                if v.is_null() {
-                    v = Value::Mapping(Default::default());
-                }
-                if !v.is_mapping() {
-                    return Err(Error::config(format!(
-                        "{}: a scenario must be a YAML mapping of keys to values",
-                        p.display()
-                    )));
-                }
-                v
-            }
+        let file = match path {
+            Some(p) => Some((p.display().to_string(), read_yaml(p)?)),
+            None => None,
+        };
+        // Which task's defaults to start from: the last word on `env` wins.
+        let env = overrides
+            .iter()
+            .rev()
+            .find(|(k, _)| k == "env")
+            .and_then(|(_, v)| serde_yaml_ng::from_str::<String>(v).ok())
+            .or_else(|| {
+                file.as_ref()
+                    .and_then(|(_, v)| v.get("env").and_then(|e| e.as_str().map(str::to_string)))
+            })
+            .unwrap_or_else(|| "lqr".to_string());
+        let mut value = match builtin(&env) {
+            Some((name, text)) => serde_yaml_ng::from_str(text)
+                .map_err(|e| Error::config(format!("built-in {name}: {e}")))?,
             None => Value::Mapping(Default::default()),
         };
+        if let Some((_, v)) = &file {
+            merge(&mut value, v.clone());
+        }
         for (key, raw) in overrides {
             set_path(&mut value, key, raw)?;
         }
-        let origin = path
-            .map(|p| p.display().to_string())
+        let origin = file
+            .as_ref()
+            .map(|(n, _)| n.clone())
             .unwrap_or_else(|| "command line".into());
-        let sc: Scenario = serde_yaml_ng::from_value(value)
-            .map_err(|e| Error::config(format!("{origin}: {e}")))?;
+        let sc: Scenario = serde_path_to_error::deserialize(value).map_err(|e| {
+            let path = e.path().to_string();
+            let inner = e.into_inner();
+            if path == "." {
+                Error::config(format!("{origin}: {inner}"))
+            } else {
+                Error::config(format!("{origin}: {path}: {inner}"))
+            }
+        })?;
         sc.validate()
             .map_err(|e| Error::config(format!("{origin}: {e}")))?;
         Ok(sc)
@@ -128,6 +136,14 @@ impl Scenario {
         crate::nets::canonical_net(&self.net).map_err(|e| e.to_string())?;
         if !self.algo.is_empty() {
             crate::algos::canonical_algo(&self.algo).map_err(|e| e.to_string())?;
+        } else if crate::algos::canonical_algo(self.algo_name()).is_err() {
+            return Err(format!(
+                "{} trains with {} by default, which smode does not implement yet (available: {}); \
+                 MuJoCo tasks can be replayed with `smode rollout` but not trained yet",
+                self.env,
+                self.algo_name(),
+                crate::algos::ALGO_NAMES.join(", ")
+            ));
         }
         if self.steps == 0 {
             return Err("steps must be at least 1".into());
@@ -197,4 +213,64 @@ pub fn set_path(root: &mut Value, key: &str, raw: &str) -> Result<()> {
         cur = map.entry(k).or_insert(Value::Null);
     }
     Ok(())
+}
+
+/// The built-in scenario of a task (the paper's settings for it), if it has one.
+pub fn builtin(env: &str) -> Option<(&'static str, &'static str)> {
+    match crate::envs::canonical_env(env).ok()? {
+        "lqr" => Some((
+            "scenarios/lqr-infadp.yaml",
+            include_str!("../scenarios/lqr-infadp.yaml"),
+        )),
+        _ => None,
+    }
+}
+
+/// The built-in ablation grid of a task, if it has one.
+pub fn builtin_ablation(env: &str) -> Option<(&'static str, &'static str)> {
+    match crate::envs::canonical_env(env).ok()? {
+        "lqr" => Some((
+            "scenarios/ablation-lqr.yaml",
+            include_str!("../scenarios/ablation-lqr.yaml"),
+        )),
+        _ => None,
+    }
+}
+
+fn read_yaml(p: &Path) -> Result<Value> {
+    let text = std::fs::read_to_string(p).map_err(|source| Error::Read {
+        path: p.to_path_buf(),
+        source,
+    })?;
+    let mut v: Value = serde_yaml_ng::from_str(&text)
+        .map_err(|e| Error::config(format!("{}: malformed YAML: {e}", p.display())))?;
+    v.apply_merge()
+        .map_err(|e| Error::config(format!("{}: bad YAML merge key: {e}", p.display())))?;
+    if v.is_null() {
+        v = Value::Mapping(Default::default());
+    }
+    if !v.is_mapping() {
+        return Err(Error::config(format!(
+            "{}: a scenario must be a YAML mapping of keys to values",
+            p.display()
+        )));
+    }
+    Ok(v)
+}
+
+/// Deep-merge `top` into `base`: mappings merge key by key, anything else replaces.
+fn merge(base: &mut Value, top: Value) {
+    match (base, top) {
+        (Value::Mapping(b), Value::Mapping(t)) => {
+            for (k, v) in t {
+                match b.get_mut(&k) {
+                    Some(slot) => merge(slot, v),
+                    None => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (b, t) => *b = t,
+    }
 }

@@ -444,7 +444,7 @@ fn mismatched_or_damaged_checkpoints_are_reported() {
     fails(
         &["eval", "--run", "runs/shape"],
         t.path(),
-        "has shape [64, 2] in the checkpoint but [32, 2] in the network",
+        "tensor actor.trunk.0.bias has shape [64] in the checkpoint but [32] in the network",
     );
     // Another net.
     let d = copy("net");

@@ -48,6 +48,12 @@ pub struct InfadpConfig {
     /// for every sample in training), or `carry` it from model step to model step (starting at
     /// zero), so the rollout sees the filter dynamics the deployed policy has.
     pub rollout_state: RolloutState,
+    /// With `rollout_state: carry`: calls of the actor on o_0 (no gradient) before the rollout,
+    /// so the rollout starts from the hidden state a deployed policy would hold after seeing o_0
+    /// for a while, instead of from zero.
+    pub burn_in: usize,
+    /// Clip each network's global gradient norm to this value (None: no clipping, as GOPS).
+    pub max_grad_norm: Option<f64>,
     /// Learning-rate schedule over the run: `constant` (GOPS) or `linear` decay to zero.
     pub lr_schedule: LrSchedule,
 }
@@ -93,6 +99,8 @@ impl Default for InfadpConfig {
             env_steps_per_update: 8,
             explore_std: 0.2,
             rollout_state: RolloutState::Zero,
+            burn_in: 0,
+            max_grad_norm: None,
             lr_schedule: LrSchedule::Constant,
         }
     }
@@ -118,6 +126,17 @@ impl InfadpConfig {
             return Err(format!(
                 "infadp.explore_std must be >= 0 (got {})",
                 self.explore_std
+            ));
+        }
+        if let Some(g) = self.max_grad_norm {
+            if !(g.is_finite() && g > 0.0) {
+                return Err(format!("infadp.max_grad_norm must be > 0 (got {g})"));
+            }
+        }
+        if self.burn_in > 1000 {
+            return Err(format!(
+                "infadp.burn_in must be at most 1000 (got {})",
+                self.burn_in
             ));
         }
         if self.forward_step == 0 || self.forward_step > 1000 {
@@ -219,8 +238,10 @@ impl Infadp {
             .into_iter()
             .filter(|(n, _)| !crate::nets::layers::is_buffer(n))
             .collect();
-        let actor_opt = Adam::new(actor_params, cfg.actor_lr)?;
-        let critic_opt = Adam::new(vars_with_prefix(&vars, "critic."), cfg.critic_lr)?;
+        let mut actor_opt = Adam::new(actor_params, cfg.actor_lr)?;
+        let mut critic_opt = Adam::new(vars_with_prefix(&vars, "critic."), cfg.critic_lr)?;
+        actor_opt.max_grad_norm = cfg.max_grad_norm;
+        critic_opt.max_grad_norm = cfg.max_grad_norm;
         Ok(Infadp {
             cfg: cfg.clone(),
             actor,
@@ -246,6 +267,14 @@ impl Infadp {
         let mut penalty = Tensor::zeros((), DType::F32, dev)?;
         let mut discount = 1.0;
         let mut actor_state: Option<Tensor> = None;
+        if self.cfg.rollout_state == RolloutState::Carry {
+            for _ in 0..self.cfg.burn_in {
+                let out = self
+                    .actor
+                    .forward(&obs.detach(), actor_state.as_ref(), false)?;
+                actor_state = out.state.map(|s| s.detach());
+            }
+        }
         for k in 0..self.cfg.forward_step {
             // Every sample starts from the zero recurrent state (paper §3.1).
             let out = self.actor.forward(&obs, actor_state.as_ref(), k == 0)?;

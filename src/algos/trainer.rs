@@ -73,6 +73,14 @@ fn fmt(x: f64) -> String {
     }
 }
 
+/// Train with the scenario's algorithm. `dir` is the run directory (config already written).
+pub fn train(sc: &Scenario, dir: &Path, quiet: bool) -> Result<TrainOutcome> {
+    match super::canonical_algo(sc.algo_name())? {
+        "infadp" => train_infadp(sc, dir, quiet),
+        other => Err(Error::config(format!("algorithm {other} has no trainer"))),
+    }
+}
+
 /// Train with INFADP on a model-based task. `dir` is the run directory.
 pub fn train_infadp(sc: &Scenario, dir: &Path, quiet: bool) -> Result<TrainOutcome> {
     let cfg = &sc.infadp;

@@ -1,5 +1,6 @@
 //! Subcommands: each wires library parts together; the maths lives in nets/, algos/, envs/.
 
+mod ablate;
 mod eval;
 mod rollout;
 mod train;
@@ -12,6 +13,7 @@ pub fn run(cli: Cli) -> Result<()> {
     match &cli.command {
         Command::Train(a) => train::run(&cli, a),
         Command::Eval(a) => eval::run(&cli, a),
+        Command::Ablate(a) => ablate::run(&cli, a),
         Command::Rollout(a) => rollout::run(&cli, a),
     }
 }

@@ -23,7 +23,7 @@ pub fn run(cli: &Cli, a: &TrainArgs) -> Result<()> {
     flag("net", a.net.clone());
     flag("algo", a.algo.clone());
     flag("steps", a.steps.map(|s| s.to_string()));
-    flag("noise.level", a.noise.map(|s| s.to_string()));
+    flag("noise.level", a.noise.map(yaml_f64));
     flag("noise.kind", a.noise_kind.clone());
     flag("seed", cli.seed.map(|s| s.to_string()));
     // Flag values are strings for the YAML parser; quote names so `--env 1` stays a string.
@@ -66,11 +66,8 @@ pub fn run(cli: &Cli, a: &TrainArgs) -> Result<()> {
             dir.display()
         );
     }
-    let outcome = match algo {
-        "infadp" => trainer::train_infadp(&sc, &dir, cli.quiet),
-        other => unreachable!("canonical_algo returned {other}"),
-    }
-    .with_context(|| format!("training run {}", dir.display()))?;
+    let outcome = trainer::train(&sc, &dir, cli.quiet)
+        .with_context(|| format!("training run {}", dir.display()))?;
     println!(
         "run {}  steps {}  eval TAR {:.3}  fluctuation {:.5}  best TAR {:.3}  wall {:.1}s",
         dir.display(),
@@ -81,4 +78,19 @@ pub fn run(cli: &Cli, a: &TrainArgs) -> Result<()> {
         outcome.wall_s
     );
     Ok(())
+}
+
+/// A float as YAML reads it (`NaN` would be a string; YAML spells it `.nan`).
+fn yaml_f64(x: f64) -> String {
+    if x.is_nan() {
+        ".nan".into()
+    } else if x.is_infinite() {
+        if x > 0.0 {
+            ".inf".into()
+        } else {
+            "-.inf".into()
+        }
+    } else {
+        x.to_string()
+    }
 }

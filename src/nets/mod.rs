@@ -2,6 +2,7 @@
 //! every algorithm through [`Actor`]: the algorithm adds [`ActorOut::penalty`] to its actor loss
 //! and handles the recurrent state (zero in updates, carried in rollouts, reset per episode).
 
+pub mod kernels;
 pub mod layers;
 pub mod lipsnet;
 pub mod ltc;

@@ -25,6 +25,7 @@ use candle_core::{D, Module, Tensor, Var};
 use candle_nn::{Init, VarBuilder};
 use serde::{Deserialize, Serialize};
 
+use super::kernels::synaptic_drive;
 use super::layers::{Activation, SnLinear, Trunk, inv_softplus, linear, softplus};
 use super::{Actor, Head};
 
@@ -188,7 +189,8 @@ pub struct SmoothLayer {
 
 /// A layer's parameters in the form the update uses.
 struct Effective {
-    w: Tensor,
+    /// stack([γ, μ, softplus(w)]): [3, n_pre, n_post], the fused drive kernel's parameters.
+    packed: Tensor,
     cm_t: Tensor,
     leak_num: Option<Tensor>,
     /// C_m/Δt + g_l + ε
@@ -269,7 +271,7 @@ impl SmoothLayer {
         };
         let inv_cm = cm.recip()?.unsqueeze(1)?;
         Ok(Effective {
-            w,
+            packed: Tensor::stack(&[&self.gamma, &self.mu, &w], 0)?,
             cm_t,
             leak_num,
             den: (leak_den + EPS)?,
@@ -279,10 +281,7 @@ impl SmoothLayer {
 
     /// Synaptic drive S_i = Σ_j w_ij σ(γ_ij (x_j − μ_ij)), [B, n_post].
     fn drive(&self, pre: &Tensor, e: &Effective) -> candle_core::Result<Tensor> {
-        let pre = pre.unsqueeze(2)?; // [B, n_pre, 1]
-        let act =
-            candle_nn::ops::sigmoid(&pre.broadcast_sub(&self.mu)?.broadcast_mul(&self.gamma)?)?;
-        act.broadcast_mul(&e.w)?.sum(1)
+        synaptic_drive(pre, &e.packed)
     }
 
     /// What depends only on the presynaptic state: the drive S, h and g = tanh(h).

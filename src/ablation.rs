@@ -1,0 +1,391 @@
+//! The paper's ablations as one grid of runs (variant × noise level × seed), trained in
+//! parallel, each evaluated at its own noise level, aggregated into a CSV, a summary table and a
+//! figure. Each finished run leaves `result.csv` in its directory, so an interrupted ablation
+//! resumes without redoing finished runs.
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use serde::{Deserialize, Serialize};
+use serde_yaml_ng::Value;
+
+use crate::envs::{NoiseKind, NoiseSpec, NoisyEnv};
+use crate::metrics::{evaluate, mean_std};
+use crate::params::sub_seed;
+use crate::plot::{Panel, Series, save_png};
+use crate::rundir::{CONFIG_FILE, write_atomic};
+use crate::scenario::Scenario;
+use crate::{Error, Result};
+
+/// What is ablated.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum What {
+    /// Paper §4.4, Fig. 3: both regularisers, λ1 = 0, λ2 = 0, both removed.
+    Regularisers,
+    /// Paper Table 4: spectral normalisation of the output layer on and off.
+    SpectralNorm,
+}
+
+impl What {
+    pub fn parse(s: &str) -> Result<What> {
+        match s {
+            "regularisers" | "regularizers" => Ok(What::Regularisers),
+            "spectral-norm" => Ok(What::SpectralNorm),
+            _ => Err(Error::UnknownName {
+                kind: "ablation",
+                name: s.into(),
+                valid: "regularisers, spectral-norm".into(),
+            }),
+        }
+    }
+
+    /// (variant name, scenario overrides) for each arm.
+    pub fn variants(&self) -> Vec<(&'static str, Vec<(&'static str, &'static str)>)> {
+        match self {
+            What::Regularisers => vec![
+                ("smode", vec![]),
+                ("no-time-constant", vec![("nets.smode.lambda1", "0")]),
+                ("no-state-bound", vec![("nets.smode.lambda2", "0")]),
+                (
+                    "baseline",
+                    vec![("nets.smode.lambda1", "0"), ("nets.smode.lambda2", "0")],
+                ),
+            ],
+            What::SpectralNorm => vec![
+                ("smode", vec![]),
+                (
+                    "no-spectral-norm",
+                    vec![("nets.smode.spectral_norm", "false")],
+                ),
+            ],
+        }
+    }
+}
+
+/// The grid, from `scenarios/ablation-<env>.yaml` and flags.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct AblationConfig {
+    pub env: String,
+    pub noise_kind: NoiseKind,
+    pub levels: Vec<f64>,
+    pub seeds: u64,
+    pub steps: u64,
+    pub eval_episodes: usize,
+    /// Scenario values applied to every run (`key.path: value`).
+    pub set: std::collections::BTreeMap<String, Value>,
+}
+
+impl Default for AblationConfig {
+    fn default() -> Self {
+        AblationConfig {
+            env: "lqr".into(),
+            noise_kind: NoiseKind::Uniform,
+            levels: vec![0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
+            seeds: 5,
+            steps: 40_000,
+            eval_episodes: 20,
+            set: Default::default(),
+        }
+    }
+}
+
+impl AblationConfig {
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        if self.levels.is_empty() || self.levels.iter().any(|l| !l.is_finite() || *l < 0.0) {
+            return Err("levels must be a non-empty list of numbers >= 0".into());
+        }
+        if self.seeds == 0 || self.seeds > 1000 {
+            return Err(format!(
+                "seeds must be between 1 and 1000 (got {})",
+                self.seeds
+            ));
+        }
+        if self.steps == 0 {
+            return Err("steps must be at least 1".into());
+        }
+        if self.eval_episodes == 0 {
+            return Err("eval_episodes must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Job {
+    pub variant: String,
+    pub level: f64,
+    pub seed: u64,
+    pub scenario: Scenario,
+    pub dir: PathBuf,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunResult {
+    pub variant: String,
+    pub level: f64,
+    pub seed: u64,
+    pub tar: f64,
+    pub fluctuation: f64,
+}
+
+/// Build every run's scenario up front, so a bad setting fails before anything trains.
+pub fn plan(cfg: &AblationConfig, what: What, out: &Path) -> Result<Vec<Job>> {
+    let mut jobs = Vec::new();
+    for (variant, sets) in what.variants() {
+        for &level in &cfg.levels {
+            for seed in 0..cfg.seeds {
+                let mut ov: Vec<(String, String)> = vec![
+                    ("env".into(), format!("'{}'", cfg.env)),
+                    ("net".into(), "smode".into()),
+                    ("seed".into(), seed.to_string()),
+                    ("steps".into(), cfg.steps.to_string()),
+                    ("noise.kind".into(), cfg.noise_kind.as_str().into()),
+                    ("noise.level".into(), level.to_string()),
+                    ("eval.interval".into(), "0".into()),
+                ];
+                for (k, v) in &cfg.set {
+                    ov.push((
+                        k.clone(),
+                        serde_yaml_ng::to_string(v).map_err(|e| Error::config(e.to_string()))?,
+                    ));
+                }
+                for (k, v) in &sets {
+                    ov.push((k.to_string(), v.to_string()));
+                }
+                let scenario = Scenario::load(None, &ov)?;
+                let dir = out
+                    .join("runs")
+                    .join(format!("{variant}-noise{level}-s{seed}"));
+                jobs.push(Job {
+                    variant: variant.into(),
+                    level,
+                    seed,
+                    scenario,
+                    dir,
+                });
+            }
+        }
+    }
+    Ok(jobs)
+}
+
+const RESULT_FILE: &str = "result.csv";
+
+fn read_result(job: &Job) -> Option<RunResult> {
+    let text = std::fs::read_to_string(job.dir.join(RESULT_FILE)).ok()?;
+    let line = text.lines().nth(1)?;
+    let f: Vec<&str> = line.split(',').collect();
+    Some(RunResult {
+        variant: job.variant.clone(),
+        level: job.level,
+        seed: job.seed,
+        tar: f.get(3)?.parse().ok()?,
+        fluctuation: f.get(4)?.parse().ok()?,
+    })
+}
+
+/// Train and evaluate one run (its directory is started afresh if an earlier attempt died).
+pub fn run_job(job: &Job, eval_episodes: usize) -> Result<RunResult> {
+    if job.dir.exists() {
+        std::fs::remove_dir_all(&job.dir).map_err(|source| Error::Write {
+            path: job.dir.clone(),
+            source,
+        })?;
+    }
+    std::fs::create_dir_all(&job.dir).map_err(|source| Error::Write {
+        path: job.dir.clone(),
+        source,
+    })?;
+    write_atomic(
+        &job.dir.join(CONFIG_FILE),
+        job.scenario.to_yaml().as_bytes(),
+    )?;
+    crate::algos::trainer::train(&job.scenario, &job.dir, true)?;
+    let run = crate::checkpoint::load_run(&job.dir, "last")?;
+    let sc = &job.scenario;
+    let noise = NoiseSpec {
+        kind: sc.noise.kind,
+        level: sc.noise.level,
+    };
+    let inner = crate::envs::make_env(&sc.env, &sc.env_config)?;
+    let mut env = NoisyEnv::new(
+        inner,
+        noise,
+        sub_seed(sc.seed, crate::algos::trainer::SEED_EVAL_NOISE),
+    );
+    let mut rng = StdRng::seed_from_u64(sub_seed(sc.seed, crate::algos::trainer::SEED_EVAL_ENV));
+    let ev = evaluate(run.actor.as_ref(), &mut env, eval_episodes, &mut rng)?;
+    let r = RunResult {
+        variant: job.variant.clone(),
+        level: job.level,
+        seed: job.seed,
+        tar: ev.tar,
+        fluctuation: ev.fluct,
+    };
+    let text = format!(
+        "variant,noise,seed,tar,fluctuation\n{},{},{},{},{}\n",
+        r.variant, r.level, r.seed, r.tar, r.fluctuation
+    );
+    write_atomic(&job.dir.join(RESULT_FILE), text.as_bytes())?;
+    Ok(r)
+}
+
+/// Run every job not finished yet on `jobs` worker threads; `tick(done, total)` reports progress.
+pub fn run_all(
+    jobs: &[Job],
+    eval_episodes: usize,
+    workers: usize,
+    tick: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Vec<RunResult>> {
+    let results: Mutex<Vec<Option<RunResult>>> = Mutex::new(jobs.iter().map(read_result).collect());
+    let todo: Vec<usize> = (0..jobs.len())
+        .filter(|&i| results.lock().expect("lock")[i].is_none())
+        .collect();
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(jobs.len() - todo.len());
+    let failure: Mutex<Option<Error>> = Mutex::new(None);
+    tick(done.load(Ordering::SeqCst), jobs.len());
+    std::thread::scope(|s| {
+        for _ in 0..workers.max(1).min(todo.len().max(1)) {
+            s.spawn(|| {
+                loop {
+                    if failure.lock().expect("lock").is_some() {
+                        return;
+                    }
+                    let k = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(&i) = todo.get(k) else { return };
+                    match run_job(&jobs[i], eval_episodes) {
+                        Ok(r) => {
+                            results.lock().expect("lock")[i] = Some(r);
+                            tick(done.fetch_add(1, Ordering::SeqCst) + 1, jobs.len());
+                        }
+                        Err(e) => {
+                            let mut f = failure.lock().expect("lock");
+                            if f.is_none() {
+                                *f = Some(Error::config(format!(
+                                    "run {}: {e}",
+                                    jobs[i].dir.display()
+                                )));
+                            }
+                            return;
+                        }
+                    }
+                }
+            });
+        }
+    });
+    if let Some(e) = failure.into_inner().expect("lock") {
+        return Err(e);
+    }
+    Ok(results
+        .into_inner()
+        .expect("lock")
+        .into_iter()
+        .map(|r| r.expect("every job ran"))
+        .collect())
+}
+
+/// Mean ± std per (variant, level), in grid order.
+pub struct Cell {
+    pub variant: String,
+    pub level: f64,
+    pub tar: (f64, f64),
+    pub fluctuation: (f64, f64),
+    pub n: usize,
+}
+
+pub fn summarise(results: &[RunResult]) -> Vec<Cell> {
+    let mut keys: Vec<(String, f64)> = Vec::new();
+    for r in results {
+        if !keys.iter().any(|(v, l)| *v == r.variant && *l == r.level) {
+            keys.push((r.variant.clone(), r.level));
+        }
+    }
+    keys.into_iter()
+        .map(|(v, l)| {
+            let sel: Vec<&RunResult> = results
+                .iter()
+                .filter(|r| r.variant == v && r.level == l)
+                .collect();
+            Cell {
+                tar: mean_std(&sel.iter().map(|r| r.tar).collect::<Vec<_>>()),
+                fluctuation: mean_std(&sel.iter().map(|r| r.fluctuation).collect::<Vec<_>>()),
+                n: sel.len(),
+                variant: v,
+                level: l,
+            }
+        })
+        .collect()
+}
+
+pub fn results_csv(results: &[RunResult]) -> String {
+    let mut s = String::from("variant,noise,seed,tar,fluctuation\n");
+    for r in results {
+        s.push_str(&format!(
+            "{},{},{},{},{}\n",
+            r.variant, r.level, r.seed, r.tar, r.fluctuation
+        ));
+    }
+    s
+}
+
+pub fn summary_md(cells: &[Cell], kind: NoiseKind) -> String {
+    let mut s = format!(
+        "| variant | {} noise | TAR (mean ± std) | fluctuation (mean ± std) | runs |\n|---|---|---|---|---|\n",
+        kind.as_str()
+    );
+    for c in cells {
+        s.push_str(&format!(
+            "| {} | {} | {:.3} ± {:.3} | {:.5} ± {:.5} | {} |\n",
+            c.variant, c.level, c.tar.0, c.tar.1, c.fluctuation.0, c.fluctuation.1, c.n
+        ));
+    }
+    s
+}
+
+/// Two panels: TAR and fluctuation against noise, a band (± std) per variant.
+pub fn figure(path: &Path, cells: &[Cell], env: &str, kind: NoiseKind) -> Result<()> {
+    let mut variants: Vec<String> = Vec::new();
+    for c in cells {
+        if !variants.contains(&c.variant) {
+            variants.push(c.variant.clone());
+        }
+    }
+    let panel = |title: &str, y_label: &str, pick: &dyn Fn(&Cell) -> (f64, f64)| Panel {
+        title: format!("{title} ({env})"),
+        x_label: format!("{} observation noise level", kind.as_str()),
+        y_label: y_label.into(),
+        series: variants
+            .iter()
+            .map(|v| {
+                let cs: Vec<&Cell> = cells.iter().filter(|c| &c.variant == v).collect();
+                Series {
+                    label: v.clone(),
+                    x: cs.iter().map(|c| c.level).collect(),
+                    y: cs.iter().map(|c| pick(c).0).collect(),
+                    band: Some(
+                        cs.iter()
+                            .map(|c| (pick(c).0 - pick(c).1, pick(c).0 + pick(c).1))
+                            .collect(),
+                    ),
+                }
+            })
+            .collect(),
+    };
+    save_png(
+        path,
+        &[
+            panel("TAR", "total average return", &|c| c.tar),
+            panel("Action fluctuation", "fluctuation ratio", &|c| {
+                c.fluctuation
+            }),
+        ],
+        640,
+        480,
+    )
+}

@@ -1,0 +1,140 @@
+//! PNG figures: line plots with optional bands (mean ± std), several panels side by side.
+//! Rendered with plotters into memory (embedded DejaVu font, so no system font libraries), then
+//! encoded with `png` and written atomically.
+
+use plotters::prelude::*;
+use plotters::style::{FontStyle, register_font};
+
+use crate::rundir::write_atomic;
+use crate::{Error, Result};
+
+pub struct Series {
+    pub label: String,
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    /// Lower and upper edge of a shaded band per point.
+    pub band: Option<Vec<(f64, f64)>>,
+}
+
+pub struct Panel {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub series: Vec<Series>,
+}
+
+const COLOURS: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+];
+
+fn fonts() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        // The font is compiled in; registration cannot fail for a valid TTF.
+        let _ = register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular());
+    });
+}
+
+fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in vals.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    if hi - lo < 1e-12 {
+        let d = lo.abs().max(1.0) * 0.05;
+        return (lo - d, hi + d);
+    }
+    let pad = (hi - lo) * 0.05;
+    (lo - pad, hi + pad)
+}
+
+/// Draw `panels` side by side, each `panel_w` × `h` pixels, and write the PNG to `path`.
+pub fn save_png(path: &std::path::Path, panels: &[Panel], panel_w: u32, h: u32) -> Result<()> {
+    fonts();
+    let w = panel_w * panels.len().max(1) as u32;
+    let mut buf = vec![0u8; (w * h * 3) as usize];
+    let perr = |e: String| Error::config(format!("cannot draw {}: {e}", path.display()));
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| perr(e.to_string()))?;
+        let areas = root.split_evenly((1, panels.len().max(1)));
+        for (panel, area) in panels.iter().zip(areas.iter()) {
+            let xr = range(panel.series.iter().flat_map(|s| s.x.iter().copied()));
+            let yr = range(panel.series.iter().flat_map(|s| {
+                s.y.iter().copied().chain(
+                    s.band
+                        .iter()
+                        .flat_map(|b| b.iter().flat_map(|(l, u)| [*l, *u])),
+                )
+            }));
+            let mut chart = ChartBuilder::on(area)
+                .caption(&panel.title, ("sans-serif", 22))
+                .margin(12)
+                .x_label_area_size(42)
+                .y_label_area_size(95)
+                .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
+                .map_err(|e| perr(e.to_string()))?;
+            chart
+                .configure_mesh()
+                .x_desc(&panel.x_label)
+                .y_desc(&panel.y_label)
+                .label_style(("sans-serif", 14))
+                .axis_desc_style(("sans-serif", 16))
+                .draw()
+                .map_err(|e| perr(e.to_string()))?;
+            for (i, s) in panel.series.iter().enumerate() {
+                let c = COLOURS[i % COLOURS.len()];
+                if let Some(band) = &s.band {
+                    let mut poly: Vec<(f64, f64)> =
+                        s.x.iter().zip(band).map(|(x, (_, u))| (*x, *u)).collect();
+                    poly.extend(s.x.iter().zip(band).rev().map(|(x, (l, _))| (*x, *l)));
+                    chart
+                        .draw_series(std::iter::once(Polygon::new(poly, c.mix(0.18).filled())))
+                        .map_err(|e| perr(e.to_string()))?;
+                }
+                let pts: Vec<(f64, f64)> = s.x.iter().copied().zip(s.y.iter().copied()).collect();
+                chart
+                    .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
+                    .map_err(|e| perr(e.to_string()))?
+                    .label(s.label.clone())
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2))
+                    });
+                if pts.len() <= 40 {
+                    chart
+                        .draw_series(pts.iter().map(|p| Circle::new(*p, 3, c.filled())))
+                        .map_err(|e| perr(e.to_string()))?;
+                }
+            }
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 14))
+                .position(SeriesLabelPosition::UpperLeft)
+                .draw()
+                .map_err(|e| perr(e.to_string()))?;
+        }
+        root.present().map_err(|e| perr(e.to_string()))?;
+    }
+    let mut png_bytes = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut png_bytes, w, h);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut wr = enc.write_header().map_err(|e| perr(e.to_string()))?;
+        wr.write_image_data(&buf).map_err(|e| perr(e.to_string()))?;
+    }
+    write_atomic(path, &png_bytes)
+}
