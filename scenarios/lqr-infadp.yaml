@@ -33,6 +33,13 @@ nets:
   mlp:
     hidden: [64, 64]
     activation: gelu
+  smode:
+    input_hidden: [64, 64]
+    neurons: [4, 1, 1]     # [n1, act_dim, act_dim]; the LQR row of the paper's tables was lost
+    lambda1: 1.0e-3        # assumed (Table 9 lost); 1e-2 pulls the policy off the optimum
+    lambda2: 1.0e-3
+    leak: eq15
+    zero_output_bias: true
 eval:
   interval: 8000
   episodes: 10

@@ -36,6 +36,9 @@ pub enum Command {
     /// Run the paper's ablations: a grid of variants x noise levels x seeds; writes ablation.csv,
     /// summary.md and ablation.png.
     Ablate(AblateArgs),
+    /// Roll trained policies under observation noise: per-step traces, fluctuation ratio and
+    /// high-frequency share per episode, and a figure of actions over time (runs overlaid).
+    Fluctuation(FluctuationArgs),
     /// Replay an action sequence on a MuJoCo task from a given state; writes a per-step trace.
     Rollout(RolloutArgs),
 }
@@ -66,6 +69,34 @@ pub struct AblateArgs {
     /// Evaluation episodes per run (overrides the grid file).
     #[arg(long)]
     pub eval_episodes: Option<usize>,
+}
+
+#[derive(Args, Debug)]
+pub struct FluctuationArgs {
+    /// Run directory (repeat to overlay several runs in the figure).
+    #[arg(long, required = true)]
+    pub run: Vec<PathBuf>,
+    /// Observation noise level (default: each run's own).
+    #[arg(long)]
+    pub noise: Option<f64>,
+    /// Observation noise kind (default: each run's own).
+    #[arg(long)]
+    pub noise_kind: Option<String>,
+    /// Episodes per run.
+    #[arg(long, default_value_t = 5)]
+    pub episodes: usize,
+    /// High-frequency cutoff in cycles per step (Nyquist 0.5).
+    #[arg(long, default_value_t = 0.1)]
+    pub cutoff: f64,
+    /// Which true-state component to plot beside the actions.
+    #[arg(long, default_value_t = 0)]
+    pub state_index: usize,
+    /// Figure path (default: <first run>/fluctuation/<kind>-<level>/fluctuation.png).
+    #[arg(long)]
+    pub figure: Option<PathBuf>,
+    /// Which checkpoint: last or best.
+    #[arg(long, default_value = "last")]
+    pub checkpoint: String,
 }
 
 #[derive(Args, Debug)]

@@ -9,6 +9,7 @@ pub mod algos;
 pub mod checkpoint;
 pub mod envs;
 pub mod error;
+pub mod fluctuation;
 pub mod metrics;
 pub mod nets;
 pub mod optim;

@@ -37,6 +37,8 @@ fn theorem1_state_bound_holds_over_1000_carried_steps() {
             input_hidden: vec![16],
             neurons: vec![6, 3, 3],
             schedule,
+            // Theorem 1 is stated for eq. 10: no leak toward a nonzero potential.
+            leak: LeakMode::None,
             ..Default::default()
         };
         let (_m, net) = build(&cfg, 5, 3, Head::Deterministic, 3, DType::F64);
@@ -100,6 +102,36 @@ fn theorem1_state_bound_holds_over_1000_carried_steps() {
     }
 }
 
+/// With the leak of eq. 15 the update is a convex combination of x, x_leak and g, so from zero
+/// every state stays in (−1, 1) over carried steps.
+#[test]
+fn eq15_leak_keeps_states_bounded() {
+    let cfg = SmodeConfig {
+        input_hidden: vec![8],
+        neurons: vec![5, 2, 2],
+        leak: LeakMode::Eq15,
+        ..Default::default()
+    };
+    let (_m, net) = build(&cfg, 3, 2, Head::Deterministic, 2, DType::F64);
+    let mut rng = StdRng::seed_from_u64(1);
+    let mut state: Option<Tensor> = None;
+    for step in 0..500 {
+        let obs = (randn(&mut rng, &[3, 3]) * 4.0).unwrap();
+        let s = net
+            .forward(&obs, state.as_ref(), false)
+            .unwrap()
+            .state
+            .unwrap();
+        for x in vals(&s) {
+            assert!(
+                x.is_finite() && x > -1.0 && x < 1.0,
+                "step {step}: state {x} left (-1, 1)"
+            );
+        }
+        state = Some(s.detach());
+    }
+}
+
 /// With a constant input the state converges to g monotonically (a low-pass filter), never
 /// overshooting: the discrete form of eq. 10.
 #[test]
@@ -107,6 +139,7 @@ fn constant_input_is_low_pass_filtered_without_overshoot() {
     let cfg = SmodeConfig {
         input_hidden: vec![8],
         neurons: vec![4, 2, 2],
+        leak: LeakMode::None,
         ..Default::default()
     };
     let (_m, net) = build(&cfg, 3, 2, Head::Deterministic, 1, DType::F64);

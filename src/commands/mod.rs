@@ -2,6 +2,7 @@
 
 mod ablate;
 mod eval;
+mod fluctuation;
 mod rollout;
 mod train;
 
@@ -14,6 +15,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Train(a) => train::run(&cli, a),
         Command::Eval(a) => eval::run(&cli, a),
         Command::Ablate(a) => ablate::run(&cli, a),
+        Command::Fluctuation(a) => fluctuation::run(&cli, a),
         Command::Rollout(a) => rollout::run(&cli, a),
     }
 }

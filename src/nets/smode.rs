@@ -29,7 +29,9 @@ use super::kernels::synaptic_drive;
 use super::layers::{Activation, SnLinear, Trunk, inv_softplus, linear, softplus};
 use super::{Actor, Head};
 
-/// The leak term of the neuron update.
+/// The leak term of the neuron update. Default `eq15`: with `none`, a neuron whose synapses
+/// close (S → 0) stops integrating and holds its state indefinitely, which under the carried-state
+/// protocol freezes the action (measured on LQR, docs/results/lqr.md).
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum LeakMode {
@@ -97,11 +99,11 @@ impl Default for SmodeConfig {
             elapsed_time: 1.0,
             lambda1: 1e-2,
             lambda2: 1e-2,
-            leak: LeakMode::None,
+            leak: LeakMode::Eq15,
             schedule: Schedule::Joint,
             penalty_at: PenaltyAt::MeanOverUnfolds,
             spectral_norm: true,
-            zero_output_bias: false,
+            zero_output_bias: true,
             reset_state_every_step: false,
         }
     }

@@ -1,0 +1,135 @@
+use anyhow::{Context, Result, bail};
+
+use smode::checkpoint::load_run;
+use smode::envs::NoiseKind;
+use smode::fluctuation::{episodes_csv, trace, trace_csv};
+use smode::metrics::mean_std;
+use smode::plot::{Panel, Series, save_png};
+use smode::rundir::write_atomic;
+
+use crate::cli::{Cli, FluctuationArgs};
+
+pub fn run(cli: &Cli, a: &FluctuationArgs) -> Result<()> {
+    if a.episodes == 0 || a.episodes > 100_000 {
+        bail!(
+            "--episodes must be between 1 and 100000 (got {})",
+            a.episodes
+        );
+    }
+    if !(a.cutoff.is_finite() && a.cutoff > 0.0 && a.cutoff < 0.5) {
+        bail!(
+            "--cutoff must be in (0, 0.5) cycles per step (got {})",
+            a.cutoff
+        );
+    }
+    // Load everything first: a bad run directory fails before anything is written.
+    let runs = a
+        .run
+        .iter()
+        .map(|d| load_run(d, &a.checkpoint))
+        .collect::<smode::Result<Vec<_>>>()?;
+    let mut action_series = Vec::new();
+    let mut state_series = Vec::new();
+    let mut figure_default = None;
+    for run in &runs {
+        let sc = &run.scenario;
+        let mut noise = sc.noise.clone();
+        if let Some(k) = &a.noise_kind {
+            noise.kind = match k.as_str() {
+                "gaussian" => NoiseKind::Gaussian,
+                "uniform" => NoiseKind::Uniform,
+                other => bail!("unknown noise kind '{other}'; valid: gaussian, uniform"),
+            };
+        }
+        if let Some(l) = a.noise {
+            noise.level = l;
+        }
+        noise.validate().map_err(anyhow::Error::msg)?;
+        let env = smode::envs::make_env(&sc.env, &sc.env_config)?;
+        let state_dim = env.state_dim();
+        if a.state_index >= state_dim {
+            bail!(
+                "--state-index {} is out of range: {} has {state_dim} state components",
+                a.state_index,
+                sc.env
+            );
+        }
+        let seed = cli.seed.unwrap_or(sc.seed);
+        let tr = trace(
+            run.actor.as_ref(),
+            env,
+            noise.clone(),
+            a.episodes,
+            seed,
+            a.cutoff,
+        )?;
+        let dir =
+            run.dir
+                .join("fluctuation")
+                .join(format!("{}-{}", noise.kind.as_str(), noise.level));
+        std::fs::create_dir_all(&dir)
+            .with_context(|| format!("cannot create {}", dir.display()))?;
+        write_atomic(&dir.join("trace.csv"), trace_csv(&tr).as_bytes())?;
+        write_atomic(&dir.join("episodes.csv"), episodes_csv(&tr).as_bytes())?;
+        figure_default.get_or_insert_with(|| dir.join("fluctuation.png"));
+        let (fl, fl_sd) = mean_std(&tr.fluctuations);
+        let (hf, _) = mean_std(&tr.high_freq_share);
+        let (ret, _) = mean_std(&tr.returns);
+        println!(
+            "{}  {} noise {}  return {ret:.3}  fluctuation {fl:.5} ± {fl_sd:.5}  high-frequency share {hf:.3} -> {}",
+            run.dir.display(),
+            noise.kind.as_str(),
+            noise.level,
+            dir.display()
+        );
+        let ep0: Vec<_> = tr.rows.iter().filter(|r| r.episode == 0).collect();
+        let label = format!(
+            "{} ({})",
+            sc.net,
+            run.dir
+                .file_name()
+                .map(|n| n.to_string_lossy().to_string())
+                .unwrap_or_default()
+        );
+        let x: Vec<f64> = ep0.iter().map(|r| r.t as f64).collect();
+        action_series.push(Series {
+            label: label.clone(),
+            x: x.clone(),
+            y: ep0.iter().map(|r| r.action[0]).collect(),
+            band: None,
+        });
+        state_series.push(Series {
+            label,
+            x,
+            y: ep0.iter().map(|r| r.state[a.state_index]).collect(),
+            band: None,
+        });
+    }
+    let figure = a
+        .figure
+        .clone()
+        .or(figure_default)
+        .expect("at least one run");
+    let env_name = &runs[0].scenario.env;
+    save_png(
+        &figure,
+        &[
+            Panel {
+                title: format!("Action 0 over time ({env_name})"),
+                x_label: "step".into(),
+                y_label: "normalised action".into(),
+                series: action_series,
+            },
+            Panel {
+                title: format!("True state {} over time", a.state_index),
+                x_label: "step".into(),
+                y_label: format!("state[{}]", a.state_index),
+                series: state_series,
+            },
+        ],
+        640,
+        480,
+    )?;
+    println!("figure -> {}", figure.display());
+    Ok(())
+}

@@ -1,0 +1,156 @@
+//! Per-step traces of a trained policy under observation noise, and how much of its action
+//! energy is high-frequency: the analysis behind the paper's Fig. 2, for any task.
+//!
+//! Action spectrum: for each episode and action dimension, the discrete Fourier transform of
+//! the de-meaned action sequence; the high-frequency share is the energy at normalised
+//! frequencies above `cutoff` (cycles per step, Nyquist = 0.5) over the total.
+
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+
+use crate::Result;
+use crate::envs::{Env, NoiseSpec, NoisyEnv};
+use crate::metrics::{Policy, fluctuation, mean_std};
+use crate::nets::Actor;
+
+#[derive(Debug, Clone)]
+pub struct StepRow {
+    pub episode: usize,
+    pub t: usize,
+    pub obs: Vec<f64>,
+    pub state: Vec<f64>,
+    pub action: Vec<f64>,
+    pub reward: f64,
+}
+
+pub struct Trace {
+    pub rows: Vec<StepRow>,
+    pub returns: Vec<f64>,
+    pub fluctuations: Vec<f64>,
+    pub high_freq_share: Vec<f64>,
+}
+
+/// Share of the de-meaned sequence's energy above `cutoff` cycles per step.
+pub fn high_frequency_share(x: &[f64], cutoff: f64) -> f64 {
+    let n = x.len();
+    if n < 2 {
+        return 0.0;
+    }
+    let m = x.iter().sum::<f64>() / n as f64;
+    let (mut hi, mut total) = (0.0, 0.0);
+    for k in 1..=n / 2 {
+        let (mut re, mut im) = (0.0, 0.0);
+        for (t, v) in x.iter().enumerate() {
+            let ph = -2.0 * std::f64::consts::PI * (k * t) as f64 / n as f64;
+            re += (v - m) * ph.cos();
+            im += (v - m) * ph.sin();
+        }
+        let e = re * re + im * im;
+        total += e;
+        if k as f64 / n as f64 > cutoff {
+            hi += e;
+        }
+    }
+    if total <= 0.0 { 0.0 } else { hi / total }
+}
+
+/// Roll `actor` for `episodes` episodes under `noise`, recording every step.
+pub fn trace(
+    actor: &dyn Actor,
+    env: Box<dyn Env>,
+    noise: NoiseSpec,
+    episodes: usize,
+    seed: u64,
+    cutoff: f64,
+) -> Result<Trace> {
+    let mut env = NoisyEnv::new(
+        env,
+        noise,
+        crate::params::sub_seed(seed, crate::algos::trainer::SEED_EVAL_NOISE),
+    );
+    let mut rng = StdRng::seed_from_u64(crate::params::sub_seed(
+        seed,
+        crate::algos::trainer::SEED_EVAL_ENV,
+    ));
+    let mut policy = Policy::new(actor);
+    let (mut rows, mut returns, mut fls, mut hfs) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for ep in 0..episodes {
+        let mut obs = env.reset(&mut rng);
+        policy.reset();
+        let mut actions = Vec::new();
+        let mut ret = 0.0;
+        for t in 0..env.inner.max_steps() {
+            let state = env.inner.true_state();
+            let a = policy.act(&obs)?;
+            let st = env.step(&a)?;
+            rows.push(StepRow {
+                episode: ep,
+                t,
+                obs: obs.clone(),
+                state,
+                action: a.clone(),
+                reward: st.reward,
+            });
+            actions.push(a);
+            ret += st.reward;
+            obs = st.obs;
+            if st.terminated || st.truncated {
+                break;
+            }
+        }
+        let dims = actions.first().map(|a| a.len()).unwrap_or(0);
+        let share: Vec<f64> = (0..dims)
+            .map(|d| {
+                high_frequency_share(&actions.iter().map(|a| a[d]).collect::<Vec<_>>(), cutoff)
+            })
+            .collect();
+        hfs.push(mean_std(&share).0);
+        fls.push(fluctuation(&actions));
+        returns.push(ret);
+    }
+    Ok(Trace {
+        rows,
+        returns,
+        fluctuations: fls,
+        high_freq_share: hfs,
+    })
+}
+
+/// The per-step CSV: episode, t, reward, obs_*, state_*, action_*.
+pub fn trace_csv(tr: &Trace) -> String {
+    let Some(first) = tr.rows.first() else {
+        return String::from("episode,t,reward\n");
+    };
+    let mut s = String::from("episode,t,reward");
+    for (p, n) in [
+        ("obs", first.obs.len()),
+        ("state", first.state.len()),
+        ("action", first.action.len()),
+    ] {
+        for i in 0..n {
+            s.push_str(&format!(",{p}_{i}"));
+        }
+    }
+    s.push('\n');
+    for r in &tr.rows {
+        s.push_str(&format!("{},{},{}", r.episode, r.t, r.reward));
+        for v in r.obs.iter().chain(&r.state).chain(&r.action) {
+            s.push_str(&format!(",{v}"));
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// One row per episode: return, fluctuation ratio, high-frequency share.
+pub fn episodes_csv(tr: &Trace) -> String {
+    let mut s = String::from("episode,return,fluctuation,high_freq_share\n");
+    for i in 0..tr.returns.len() {
+        s.push_str(&format!(
+            "{i},{},{},{}\n",
+            tr.returns[i], tr.fluctuations[i], tr.high_freq_share[i]
+        ));
+    }
+    s
+}
