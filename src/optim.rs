@@ -73,8 +73,8 @@ impl Adam {
             } else {
                 g.clone()
             };
-            let m = ((&self.m[i] * self.beta1)? + (&g * (1.0 - self.beta1))?)?;
-            let v = ((&self.v[i] * self.beta2)? + (g.sqr()? * (1.0 - self.beta2))?)?;
+            let m = ((&self.m[i] * self.beta1)? + (&g * (1.0 - self.beta1))?)?.detach();
+            let v = ((&self.v[i] * self.beta2)? + (g.sqr()? * (1.0 - self.beta2))?)?.detach();
             // PyTorch: p -= lr/bc1 · m / (sqrt(v)/sqrt(bc2) + eps)
             let denom = ((v.sqrt()? / bc2.sqrt())? + self.eps)?;
             let upd = ((&m / denom)? * step_size)?;
