@@ -187,6 +187,7 @@ pub struct TrainedRun {
 /// The head each algorithm trains its actor with.
 pub fn head_for(algo: &str) -> crate::nets::Head {
     match algo {
+        "dsac" | "sac" => crate::nets::Head::Gaussian,
         _ => crate::nets::Head::Deterministic,
     }
 }

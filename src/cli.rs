@@ -160,6 +160,13 @@ pub struct EvalArgs {
     /// Which checkpoint: last or best.
     #[arg(long, default_value = "last")]
     pub checkpoint: String,
+    /// Evaluate a controller instead of a trained run: `mpc` (receding-horizon control on the
+    /// task's model with noise-free observations, as the paper's baseline; needs --env).
+    #[arg(long)]
+    pub controller: Option<String>,
+    /// Task for --controller (vehicle-dlc, vehicle-sine).
+    #[arg(long)]
+    pub env: Option<String>,
 }
 
 impl Cli {

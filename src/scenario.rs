@@ -7,7 +7,10 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 use serde_yaml_ng::Value;
 
+use crate::algos::dsac::DsacConfig;
 use crate::algos::infadp::InfadpConfig;
+use crate::algos::sac::SacConfig;
+use crate::algos::td3::Td3Config;
 use crate::envs::NoiseSpec;
 use crate::nets::NetsConfig;
 use crate::{Error, Result};
@@ -26,6 +29,9 @@ pub struct Scenario {
     pub env_config: EnvConfig,
     pub nets: NetsConfig,
     pub infadp: InfadpConfig,
+    pub dsac: DsacConfig,
+    pub sac: SacConfig,
+    pub td3: Td3Config,
     pub eval: EvalConfig,
 }
 
@@ -41,6 +47,9 @@ impl Default for Scenario {
             env_config: EnvConfig::default(),
             nets: NetsConfig::default(),
             infadp: InfadpConfig::default(),
+            dsac: DsacConfig::default(),
+            sac: SacConfig::default(),
+            td3: Td3Config::default(),
             eval: EvalConfig::default(),
         }
     }
@@ -54,6 +63,10 @@ pub struct EnvConfig {
     pub init_low: Vec<f64>,
     /// LQR: upper corner of the uniform initial-state box.
     pub init_high: Vec<f64>,
+    /// vehicle-dlc / vehicle-sine: overrides of the vehicle task's settings
+    /// (`envs::vehicle::VehicleConfig`; unset fields keep their defaults). Other tasks ignore it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vehicle: Option<crate::envs::vehicle::VehicleConfig>,
 }
 
 impl Default for EnvConfig {
@@ -62,6 +75,7 @@ impl Default for EnvConfig {
         EnvConfig {
             init_low: vec![-1.0, -1.0],
             init_high: vec![1.0, 1.0],
+            vehicle: None,
         }
     }
 }
@@ -154,6 +168,9 @@ impl Scenario {
         self.noise.validate()?;
         self.nets.validate()?;
         self.infadp.validate()?;
+        self.dsac.validate()?;
+        self.sac.validate()?;
+        self.td3.validate()?;
         if self.env_config.init_low.len() != self.env_config.init_high.len()
             || self
                 .env_config
@@ -221,6 +238,18 @@ pub fn builtin(env: &str) -> Option<(&'static str, &'static str)> {
         "lqr" => Some((
             "scenarios/lqr-infadp.yaml",
             include_str!("../scenarios/lqr-infadp.yaml"),
+        )),
+        "vehicle-dlc" => Some((
+            "scenarios/vehicle-dlc-infadp.yaml",
+            include_str!("../scenarios/vehicle-dlc-infadp.yaml"),
+        )),
+        "vehicle-sine" => Some((
+            "scenarios/vehicle-sine-infadp.yaml",
+            include_str!("../scenarios/vehicle-sine-infadp.yaml"),
+        )),
+        "walker2d" => Some((
+            "scenarios/walker2d-dsac.yaml",
+            include_str!("../scenarios/walker2d-dsac.yaml"),
         )),
         _ => None,
     }

@@ -17,6 +17,7 @@ use candle_nn::VarMap;
 use serde::{Deserialize, Serialize};
 
 use super::replay::Batch;
+use super::{hard_copy, soft_update};
 use crate::Result;
 use crate::envs::Model;
 use crate::nets::layers::{Activation, Trunk, linear};
@@ -354,27 +355,4 @@ impl Infadp {
 
 fn scalar(t: &Tensor) -> candle_core::Result<f64> {
     t.to_dtype(DType::F64)?.to_scalar::<f64>()
-}
-
-/// target ← source for every `src_prefix*` variable.
-pub fn hard_copy(vars: &VarMap, src: &str, dst: &str) -> candle_core::Result<()> {
-    soft_update(vars, src, dst, 1.0)
-}
-
-/// θ' ← (1 − τ) θ' + τ θ over matching names.
-pub fn soft_update(vars: &VarMap, src: &str, dst: &str, tau: f64) -> candle_core::Result<()> {
-    let data = vars.data().lock().expect("varmap lock");
-    for (name, v) in data.iter().filter(|(k, _)| k.starts_with(src)) {
-        let tname = format!("{dst}{}", &name[src.len()..]);
-        let Some(t) = data.get(&tname) else {
-            candle_core::bail!("no target variable {tname}")
-        };
-        let new = if tau == 1.0 {
-            v.as_tensor().copy()?
-        } else {
-            ((t.as_tensor() * (1.0 - tau))? + (v.as_tensor() * tau)?)?
-        };
-        t.set(&new)?;
-    }
-    Ok(())
 }

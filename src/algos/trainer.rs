@@ -77,6 +77,7 @@ fn fmt(x: f64) -> String {
 pub fn train(sc: &Scenario, dir: &Path, quiet: bool) -> Result<TrainOutcome> {
     match super::canonical_algo(sc.algo_name())? {
         "infadp" => train_infadp(sc, dir, quiet),
+        algo @ ("dsac" | "sac" | "td3") => super::offpolicy::train_offpolicy(sc, algo, dir, quiet),
         other => Err(Error::config(format!("algorithm {other} has no trainer"))),
     }
 }

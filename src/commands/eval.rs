@@ -17,6 +17,9 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
             a.episodes
         );
     }
+    if let Some(c) = &a.controller {
+        return controller(cli, a, c);
+    }
     let dir = match &a.run {
         Some(d) => d.clone(),
         None => {
@@ -84,6 +87,35 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
         ev.fluct,
         ev.fluct_std,
         out_dir.display()
+    );
+    Ok(())
+}
+
+/// `smode eval --controller mpc --env <task>`: the model-based baseline, no trained run.
+fn controller(cli: &Cli, a: &EvalArgs, name: &str) -> Result<()> {
+    if name != "mpc" {
+        anyhow::bail!("unknown controller '{name}'; valid: mpc");
+    }
+    let Some(env) = &a.env else {
+        anyhow::bail!("--controller mpc needs --env <task>, e.g. --env vehicle-dlc");
+    };
+    let env = smode::envs::canonical_env(env)?;
+    if a.noise.is_some_and(|n| n != 0.0) {
+        anyhow::bail!("the MPC baseline observes the true state (as in the paper); drop --noise");
+    }
+    let sc = smode::scenario::Scenario::load(None, &[("env".into(), format!("'{env}'"))])?;
+    let seed = cli.seed.unwrap_or(sc.seed);
+    let cfg = smode::control::mpc::MpcConfig::default();
+    let ev = smode::control::mpc::evaluate_mpc(env, &sc.env_config, a.episodes, seed, &cfg)?;
+    let out_dir = cli.runs_dir().join(format!("mpc-{env}"));
+    std::fs::create_dir_all(&out_dir).with_context(|| format!("cannot create {}; pass a writable --out", out_dir.display()))?;
+    let noise = NoiseSpec::default();
+    write_atomic(&out_dir.join("eval.csv"), smode::metrics::eval_csv(&noise, &ev)?.as_bytes())?;
+    write_atomic(&out_dir.join("episodes.csv"), smode::metrics::episodes_csv(&ev, |_| None)?.as_bytes())?;
+    write_atomic(&out_dir.join("mpc.yaml"), serde_yaml_ng::to_string(&cfg)?.as_bytes())?;
+    println!(
+        "mpc {env}  episodes {}  TAR {:.3} ± {:.3}  fluctuation {:.5} ± {:.5}  -> {}",
+        a.episodes, ev.tar, ev.tar_std, ev.fluct, ev.fluct_std, out_dir.display()
     );
     Ok(())
 }

@@ -3,6 +3,7 @@
 pub mod lqr;
 pub mod mujoco;
 pub mod noise;
+pub mod vehicle;
 
 use candle_core::Tensor;
 use rand::rngs::StdRng;
@@ -67,6 +68,8 @@ pub const ENV_NAMES: &[&str] = &[
     "half-cheetah",
     "inverted-pendulum",
     "swimmer",
+    "vehicle-dlc",
+    "vehicle-sine",
 ];
 
 pub fn canonical_env(name: &str) -> Result<&'static str> {
@@ -90,7 +93,7 @@ pub fn canonical_env(name: &str) -> Result<&'static str> {
 /// Default algorithm for each task.
 pub fn default_algo(env: &str) -> &'static str {
     match env {
-        "lqr" => "infadp",
+        "lqr" | "vehicle-dlc" | "vehicle-sine" => "infadp",
         e if mujoco::Task::from_name(e).is_some() => "dsac",
         _ => "infadp",
     }
@@ -101,6 +104,12 @@ pub fn make_env(name: &str, cfg: &crate::scenario::EnvConfig) -> Result<Box<dyn 
         "lqr" => Ok(Box::new(lqr::Lqr::new(lqr::LqrConfig::from_env_config(
             cfg,
         )?))),
+        "vehicle-dlc" => Ok(Box::new(vehicle::Vehicle::new(
+            vehicle::VehicleConfig::from_env_config(vehicle::RefPath::DoubleLaneChange, cfg)?,
+        ))),
+        "vehicle-sine" => Ok(Box::new(vehicle::Vehicle::new(
+            vehicle::VehicleConfig::from_env_config(vehicle::RefPath::Sine, cfg)?,
+        ))),
         other => match mujoco::Task::from_name(other) {
             Some(task) => Ok(Box::new(mujoco::MjEnv::new(task)?)),
             None => unreachable!("canonical_env returns only known names"),
@@ -112,6 +121,12 @@ pub fn make_model(name: &str, cfg: &crate::scenario::EnvConfig) -> Result<Option
     match canonical_env(name)? {
         "lqr" => Ok(Some(Box::new(lqr::LqrModel::new(
             lqr::LqrConfig::from_env_config(cfg)?,
+        )))),
+        "vehicle-dlc" => Ok(Some(Box::new(vehicle::VehicleModel::new(
+            vehicle::VehicleConfig::from_env_config(vehicle::RefPath::DoubleLaneChange, cfg)?,
+        )))),
+        "vehicle-sine" => Ok(Some(Box::new(vehicle::VehicleModel::new(
+            vehicle::VehicleConfig::from_env_config(vehicle::RefPath::Sine, cfg)?,
         )))),
         _ => Ok(None),
     }

@@ -1,0 +1,591 @@
+//! The model-free off-policy loop (DSAC-T, SAC, TD3) and the pieces those algorithms share:
+//! a batched twin critic, the tanh-squashed Gaussian, seeded noise tensors, actor optimisers.
+//!
+//! Loop (GOPS `OffSerialTrainer` semantics, paper Table 10): each environment step acts with the
+//! current policy's *stochastic* action (Gaussian heads: a = tanh(mean + std·ε); deterministic
+//! heads: clip(a + N(0, σ²), −1, 1)), or with a uniform random action during the first
+//! `random_steps`; stores (o, a, r, o', terminated) in the replay buffer (a time-limit truncation
+//! is stored as not-done, so the target bootstraps through it); after `warmup_steps` it does one
+//! gradient update every `env_steps_per_update` steps (Table 10: 8 interaction steps and 1 update
+//! per iteration for DSAC). Every `eval.interval` steps the deterministic policy is evaluated
+//! with [`metrics::evaluate`](crate::metrics::evaluate) and `progress.csv` gets a row; the
+//! `last` and `best` checkpoints are written then.
+//!
+//! Recurrent actors (SmODE, LTC): updates use the zero state for every sample (nothing recurrent
+//! is stored in the buffer); while acting, the state is carried from step to step and reset to
+//! zero at every episode start. During the uniform random steps the actor is not run, so its
+//! state starts from zero at the first policy step.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use candle_core::{D, DType, Device, Tensor};
+use candle_nn::{Init, VarBuilder, VarMap};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use rand_distr::{Distribution, Normal, StandardNormal};
+
+use super::replay::{Batch, Replay};
+use super::trainer::{
+    SEED_ENV, SEED_EVAL_ENV, SEED_EVAL_NOISE, SEED_EXPLORE, SEED_REPLAY, SEED_TRAIN_NOISE,
+    SEED_WEIGHTS, TrainOutcome,
+};
+use crate::checkpoint::{self, Header};
+use crate::envs::NoisyEnv;
+use crate::metrics::evaluate;
+use crate::nets::layers::{Activation, is_buffer};
+use crate::nets::{Actor, Head, NetsConfig};
+use crate::optim::Adam;
+use crate::params::{sub_seed, vars_with_prefix};
+use crate::progress::Progress;
+use crate::rundir::{CHECKPOINT_DIR, PROGRESS_FILE, write_atomic};
+use crate::scenario::Scenario;
+use crate::{Error, Result};
+
+/// Seed purpose of the noise drawn inside updates (policy samples, target samples, smoothing).
+pub const SEED_UPDATE_NOISE: u64 = 8;
+
+// ---------------------------------------------------------------------------------------------
+// Shared building blocks
+// ---------------------------------------------------------------------------------------------
+
+/// Two Q networks evaluated as one: every layer holds both critics' weights stacked on a leading
+/// axis ([2, in, out], bias [2, 1, out]), so one batched matmul runs both. Each critic is
+/// initialised like `torch.nn.Linear` (U(±1/√fan_in)), independently. Adam is element-wise, so
+/// one optimiser over the stacked tensors equals one optimiser per critic.
+pub struct TwinCritic {
+    layers: Vec<(Tensor, Tensor)>,
+    act: Activation,
+}
+
+impl TwinCritic {
+    /// Input concat(obs, act) of size `in_dim`, `hidden` layers, `out_dim` outputs per critic.
+    pub fn new(
+        in_dim: usize,
+        hidden: &[usize],
+        out_dim: usize,
+        act: Activation,
+        vb: VarBuilder,
+    ) -> candle_core::Result<Self> {
+        let mut layers = Vec::new();
+        let mut d = in_dim;
+        for (i, &h) in hidden.iter().chain(std::iter::once(&out_dim)).enumerate() {
+            let bound = 1.0 / (d as f64).sqrt();
+            let init = Init::Uniform {
+                lo: -bound,
+                up: bound,
+            };
+            let vb = vb.pp(i.to_string());
+            let w = vb.get_with_hints((2, d, h), "weight", init)?;
+            let b = vb.get_with_hints((2, 1, h), "bias", init)?;
+            layers.push((w, b));
+            d = h;
+        }
+        Ok(TwinCritic { layers, act })
+    }
+
+    /// Both critics on (obs, act): [2, B, out_dim]. `frozen`: the weights are detached (the
+    /// actor loss differentiates through the critics w.r.t. the action only).
+    pub fn forward(&self, obs: &Tensor, act: &Tensor, frozen: bool) -> candle_core::Result<Tensor> {
+        let x = Tensor::cat(&[obs, act], 1)?;
+        let mut h = Tensor::stack(&[&x, &x], 0)?;
+        let n = self.layers.len();
+        for (i, (w, b)) in self.layers.iter().enumerate() {
+            let (w, b) = if frozen {
+                (w.detach(), b.detach())
+            } else {
+                (w.clone(), b.clone())
+            };
+            h = h.matmul(&w)?.broadcast_add(&b)?;
+            if i + 1 < n {
+                h = self.act.apply(&h)?;
+            }
+        }
+        Ok(h)
+    }
+
+    /// Q values of a single-output twin: [2, B].
+    pub fn q(&self, obs: &Tensor, act: &Tensor, frozen: bool) -> candle_core::Result<Tensor> {
+        self.forward(obs, act, frozen)?.squeeze(2)
+    }
+}
+
+/// Reparameterised sample of GOPS' `TanhGaussDistribution` from Gaussian-head parameters
+/// [B, 2A] = [mean | log_std] and standard-normal noise ε [B, A]:
+///   u = mean + exp(log_std)·ε,  a = tanh(u),
+///   log π(a) = Σ_i [ −ε_i²/2 − log_std_i − ½ log 2π − log(1 + 1e−6 − tanh² u_i) ].
+/// Returns (a [B, A], log π [B]).
+pub fn tanh_gauss(params: &Tensor, eps: &Tensor) -> candle_core::Result<(Tensor, Tensor)> {
+    let a = params.dim(D::Minus1)? / 2;
+    let mean = params.narrow(D::Minus1, 0, a)?;
+    let log_std = params.narrow(D::Minus1, a, a)?;
+    let u = (&mean + (log_std.exp()? * eps)?)?;
+    let act = u.tanh()?;
+    let half_log_2pi = 0.5 * (2.0 * std::f64::consts::PI).ln();
+    let log_normal = ((eps.sqr()? * -0.5)? - &log_std)?.affine(1.0, -half_log_2pi)?;
+    let squash = act.sqr()?.affine(-1.0, 1.0 + 1e-6)?.log()?;
+    let logp = (log_normal - squash)?.sum(D::Minus1)?;
+    Ok((act, logp))
+}
+
+/// Backward of `loss` with every gradient of a `vars` variable detached.
+///
+/// candle's backward detaches the gradient of each graph node it processes, but not the
+/// gradient accumulated for a variable: when a variable feeds an op directly (a matmul, a
+/// same-shape binary op), its gradient still holds that step's graph, and `optim::Adam` keeps it
+/// in its moments, chaining every step's graph (memory grows by about 1 MB per update; LipsNet
+/// and the stacked twin critic hit this). Detaching here keeps memory flat for any network.
+pub fn backward_detached(
+    loss: &Tensor,
+    vars: &VarMap,
+) -> candle_core::Result<candle_core::backprop::GradStore> {
+    let mut grads = loss.backward()?;
+    let data = vars.data().lock().expect("varmap lock");
+    for v in data.values() {
+        if let Some(g) = grads.remove(v.as_tensor()) {
+            grads.insert(v.as_tensor(), g.detach());
+        }
+    }
+    Ok(grads)
+}
+
+/// A [shape] f32 tensor of N(0, 1) draws from `rng` (candle's own generator cannot be seeded).
+pub fn normal_tensor(rng: &mut StdRng, shape: &[usize]) -> candle_core::Result<Tensor> {
+    let n: usize = shape.iter().product();
+    let v: Vec<f32> = (0..n)
+        .map(|_| {
+            let x: f64 = StandardNormal.sample(rng);
+            x as f32
+        })
+        .collect();
+    Tensor::from_vec(v, shape, &Device::Cpu)
+}
+
+/// The actor's optimisers: one Adam over `actor.*` (buffers excluded) and, for LipsNet, a second
+/// one over `actor.k_net.*` at `nets.lipsnet.k_lr` (GOPS `lips_learning_rate`).
+pub struct ActorOptim {
+    groups: Vec<(&'static str, Adam)>,
+}
+
+impl ActorOptim {
+    pub fn new(vars: &VarMap, net: &str, nets: &NetsConfig, lr: f64) -> Result<Self> {
+        let params: Vec<_> = vars_with_prefix(vars, "actor.")
+            .into_iter()
+            .filter(|(n, _)| !is_buffer(n))
+            .collect();
+        let lipsnet = crate::nets::canonical_net(net)? == "lipsnet";
+        let (k, main): (Vec<_>, Vec<_>) = params
+            .into_iter()
+            .partition(|(n, _)| lipsnet && n.starts_with("actor.k_net."));
+        let mut groups = vec![("opt.actor.", Adam::new(main, lr)?)];
+        if !k.is_empty() {
+            groups.push(("opt.actor_k.", Adam::new(k, nets.lipsnet.k_lr)?));
+        }
+        Ok(ActorOptim { groups })
+    }
+
+    pub fn step(&mut self, grads: &candle_core::backprop::GradStore) -> candle_core::Result<()> {
+        for (_, opt) in &mut self.groups {
+            opt.step(grads)?;
+        }
+        Ok(())
+    }
+
+    pub fn save_into(&self, out: &mut HashMap<String, Tensor>) -> candle_core::Result<()> {
+        for (prefix, opt) in &self.groups {
+            save_adam(prefix, opt, out)?;
+        }
+        Ok(())
+    }
+}
+
+/// Adam moments under `<prefix><param>.adam_m|v` and the step count under `<prefix>step`.
+pub fn save_adam(
+    prefix: &str,
+    opt: &Adam,
+    out: &mut HashMap<String, Tensor>,
+) -> candle_core::Result<()> {
+    let (m, t) = opt.state();
+    for (k, v) in m {
+        out.insert(format!("{prefix}{k}"), v);
+    }
+    out.insert(
+        format!("{prefix}step"),
+        Tensor::new(&[t as f32], &Device::Cpu)?,
+    );
+    Ok(())
+}
+
+/// Every variable of `vars` by name.
+pub fn var_tensors(vars: &VarMap) -> HashMap<String, Tensor> {
+    vars.data()
+        .lock()
+        .expect("varmap lock")
+        .iter()
+        .map(|(k, v)| (k.clone(), v.as_tensor().clone()))
+        .collect()
+}
+
+pub fn scalar(t: &Tensor) -> candle_core::Result<f64> {
+    t.to_dtype(DType::F64)?.to_scalar::<f64>()
+}
+
+/// Settings of the loop that every off-policy config carries.
+#[derive(Debug, Clone, Copy)]
+pub struct LoopConfig {
+    pub buffer_size: usize,
+    pub batch_size: usize,
+    pub warmup_steps: u64,
+    pub random_steps: u64,
+    pub env_steps_per_update: u64,
+}
+
+/// What the loop needs from an algorithm.
+pub trait OffPolicyAgent {
+    fn actor(&self) -> &dyn Actor;
+    /// Names of the values [`OffPolicyAgent::update`] returns (progress.csv columns).
+    fn metric_names(&self) -> &'static [&'static str];
+    /// One gradient update; NaN for a metric not computed this time (e.g. delayed actor).
+    fn update(&mut self, batch: &Batch) -> Result<Vec<f64>>;
+    /// Every tensor needed to continue the run: variables, optimiser moments, running statistics.
+    fn tensors(&self) -> candle_core::Result<HashMap<String, Tensor>>;
+    /// Std of the Gaussian exploration noise for deterministic heads (TD3).
+    fn explore_std(&self) -> f64 {
+        0.0
+    }
+}
+
+/// The exploration action from one observation's actor output `params`.
+/// Gaussian: tanh(mean + std·ε); deterministic: clip(a + N(0, explore_std²), −1, 1).
+pub fn explore_action(head: Head, params: &[f64], explore_std: f64, rng: &mut StdRng) -> Vec<f64> {
+    match head {
+        Head::Gaussian => {
+            let a = params.len() / 2;
+            (0..a)
+                .map(|i| {
+                    let e: f64 = StandardNormal.sample(rng);
+                    (params[i] + params[a + i].exp() * e).tanh()
+                })
+                .collect()
+        }
+        Head::Deterministic => {
+            if explore_std > 0.0 {
+                let d = Normal::new(0.0, explore_std).expect("std validated");
+                params
+                    .iter()
+                    .map(|&x| (x + d.sample(rng)).clamp(-1.0, 1.0))
+                    .collect()
+            } else {
+                params.to_vec()
+            }
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Validation helpers (messages name the key, e.g. `dsac.batch_size must be ...`)
+// ---------------------------------------------------------------------------------------------
+
+pub(crate) fn check_unit(key: &str, v: f64) -> std::result::Result<(), String> {
+    if v.is_finite() && (0.0..=1.0).contains(&v) {
+        Ok(())
+    } else {
+        Err(format!("{key} must be in [0, 1] (got {v})"))
+    }
+}
+
+pub(crate) fn check_lr(key: &str, v: f64) -> std::result::Result<(), String> {
+    if v.is_finite() && v > 0.0 && v < 1.0 {
+        Ok(())
+    } else {
+        Err(format!("{key} must be in (0, 1) (got {v})"))
+    }
+}
+
+pub(crate) fn check_positive(key: &str, v: f64) -> std::result::Result<(), String> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(format!("{key} must be a finite number > 0 (got {v})"))
+    }
+}
+
+pub(crate) fn check_nonneg(key: &str, v: f64) -> std::result::Result<(), String> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(format!("{key} must be a finite number >= 0 (got {v})"))
+    }
+}
+
+pub(crate) fn check_finite(key: &str, v: f64) -> std::result::Result<(), String> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(format!("{key} must be finite (got {v})"))
+    }
+}
+
+/// The loop settings shared by the three configs.
+pub(crate) fn check_loop(algo: &str, l: &LoopConfig) -> std::result::Result<(), String> {
+    if l.batch_size == 0 || l.batch_size > 1 << 20 {
+        return Err(format!(
+            "{algo}.batch_size must be between 1 and 1048576 (got {})",
+            l.batch_size
+        ));
+    }
+    if l.buffer_size == 0 || l.buffer_size > 50_000_000 {
+        return Err(format!(
+            "{algo}.buffer_size must be between 1 and 5e7 (got {})",
+            l.buffer_size
+        ));
+    }
+    if l.env_steps_per_update == 0 || l.env_steps_per_update > 1_000_000 {
+        return Err(format!(
+            "{algo}.env_steps_per_update must be between 1 and 1e6 (got {})",
+            l.env_steps_per_update
+        ));
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// The loop
+// ---------------------------------------------------------------------------------------------
+
+struct ProgressLog {
+    path: PathBuf,
+    rows: Vec<String>,
+}
+
+impl ProgressLog {
+    fn new(dir: &Path, metric_names: &[&str]) -> Self {
+        let mut header = vec!["step", "wall_s", "updates", "episodes", "train_return"];
+        header.extend_from_slice(metric_names);
+        header.extend_from_slice(&[
+            "eval_tar",
+            "eval_tar_std",
+            "eval_fluctuation",
+            "eval_fluctuation_std",
+        ]);
+        ProgressLog {
+            path: dir.join(PROGRESS_FILE),
+            rows: vec![header.join(",")],
+        }
+    }
+    fn push(&mut self, fields: &[String]) -> Result<()> {
+        self.rows.push(fields.join(","));
+        let mut text = self.rows.join("\n");
+        text.push('\n');
+        write_atomic(&self.path, text.as_bytes())
+    }
+}
+
+fn fmt(x: f64) -> String {
+    if x.is_nan() {
+        String::new()
+    } else {
+        format!("{x}")
+    }
+}
+
+fn fmt_short(x: f64) -> String {
+    if x.is_nan() {
+        "-".into()
+    } else {
+        format!("{x:.2}")
+    }
+}
+
+/// Build the scenario's off-policy agent for a task of these sizes.
+pub fn make_agent(
+    sc: &Scenario,
+    algo: &str,
+    obs_dim: usize,
+    act_dim: usize,
+) -> Result<(Box<dyn OffPolicyAgent>, LoopConfig)> {
+    let seed = sub_seed(sc.seed, SEED_WEIGHTS);
+    let noise_seed = sub_seed(sc.seed, SEED_UPDATE_NOISE);
+    Ok(match algo {
+        "dsac" => {
+            let a = super::dsac::Dsac::new(
+                &sc.dsac, &sc.net, &sc.nets, obs_dim, act_dim, seed, noise_seed,
+            )?;
+            (Box::new(a), sc.dsac.loop_config())
+        }
+        "sac" => {
+            let a = super::sac::Sac::new(
+                &sc.sac, &sc.net, &sc.nets, obs_dim, act_dim, seed, noise_seed,
+            )?;
+            (Box::new(a), sc.sac.loop_config())
+        }
+        "td3" => {
+            let a = super::td3::Td3::new(
+                &sc.td3, &sc.net, &sc.nets, obs_dim, act_dim, seed, noise_seed,
+            )?;
+            (Box::new(a), sc.td3.loop_config())
+        }
+        other => {
+            return Err(Error::config(format!(
+                "{other} is not an off-policy model-free algorithm"
+            )));
+        }
+    })
+}
+
+/// Train `algo` (dsac, sac or td3) on the scenario's task. `dir` is the run directory.
+pub fn train_offpolicy(sc: &Scenario, algo: &str, dir: &Path, quiet: bool) -> Result<TrainOutcome> {
+    let env = crate::envs::make_env(&sc.env, &sc.env_config)?;
+    let (obs_dim, act_dim) = (env.obs_dim(), env.act_dim());
+    let mut env = NoisyEnv::new(env, sc.noise.clone(), sub_seed(sc.seed, SEED_TRAIN_NOISE));
+    let mut eval_env = NoisyEnv::new(
+        crate::envs::make_env(&sc.env, &sc.env_config)?,
+        sc.noise.clone(),
+        0,
+    );
+    let (mut agent, lc) = make_agent(sc, algo, obs_dim, act_dim)?;
+    let names = agent.metric_names();
+    // Model-free: the true simulator state is not stored (state_dim 0).
+    let mut replay = Replay::new(lc.buffer_size, obs_dim, act_dim, 0);
+    let mut env_rng = StdRng::seed_from_u64(sub_seed(sc.seed, SEED_ENV));
+    let mut explore_rng = StdRng::seed_from_u64(sub_seed(sc.seed, SEED_EXPLORE));
+    let mut replay_rng = StdRng::seed_from_u64(sub_seed(sc.seed, SEED_REPLAY));
+
+    let ckpt_dir = dir.join(CHECKPOINT_DIR);
+    std::fs::create_dir_all(&ckpt_dir).map_err(|source| Error::Write {
+        path: ckpt_dir.clone(),
+        source,
+    })?;
+    let mut log = ProgressLog::new(dir, names);
+    let mut progress = Progress::new(sc.steps, "train", quiet);
+    let start = Instant::now();
+    let mut header = Header {
+        env: sc.env.clone(),
+        net: sc.net.clone(),
+        algo: algo.into(),
+        obs_dim,
+        act_dim,
+        step: 0,
+    };
+
+    let mut obs = env.reset(&mut env_rng);
+    let mut policy_state: Option<Tensor> = None;
+    let (mut ep_ret, mut last_ret, mut episodes, mut updates) = (0.0, f64::NAN, 0u64, 0u64);
+    let mut last_metrics = vec![f64::NAN; names.len()];
+    let (mut best_tar, mut final_tar, mut final_fluct) = (f64::NEG_INFINITY, f64::NAN, f64::NAN);
+    let interval = if sc.eval.interval == 0 {
+        sc.steps
+    } else {
+        sc.eval.interval
+    };
+    let diverged = |what: &str, v: f64, t: u64| {
+        Error::Diverged(format!(
+            "{what} became {v} at step {t}; the last good checkpoint is in {}",
+            ckpt_dir.display()
+        ))
+    };
+
+    for t in 1..=sc.steps {
+        let action: Vec<f64> = if t <= lc.random_steps {
+            (0..act_dim)
+                .map(|_| explore_rng.random_range(-1.0..=1.0))
+                .collect()
+        } else {
+            let actor = agent.actor();
+            let x = Tensor::from_vec(
+                obs.iter().map(|&v| v as f32).collect::<Vec<f32>>(),
+                (1, obs_dim),
+                &Device::Cpu,
+            )?;
+            let out = actor.forward(&x, policy_state.as_ref(), false)?;
+            policy_state = out.state.map(|s| s.detach());
+            let p = out
+                .params
+                .squeeze(0)?
+                .to_dtype(DType::F64)?
+                .to_vec1::<f64>()?;
+            explore_action(actor.head(), &p, agent.explore_std(), &mut explore_rng)
+        };
+        if let Some(v) = action.iter().find(|v| !v.is_finite()) {
+            return Err(diverged("the policy's action", *v, t));
+        }
+        let step = env.step(&action)?;
+        ep_ret += step.reward;
+        replay.push(&obs, &[], &action, step.reward, &step.obs, step.terminated);
+        obs = step.obs;
+        if step.terminated || step.truncated {
+            last_ret = ep_ret;
+            ep_ret = 0.0;
+            episodes += 1;
+            obs = env.reset(&mut env_rng);
+            policy_state = None;
+        }
+
+        if t > lc.warmup_steps && t % lc.env_steps_per_update == 0 {
+            let batch = replay.sample(lc.batch_size, &mut replay_rng)?;
+            let m = agent.update(&batch)?;
+            updates += 1;
+            for (i, v) in m.iter().enumerate() {
+                if v.is_nan() {
+                    continue;
+                }
+                if !v.is_finite() {
+                    return Err(diverged(names[i], *v, t));
+                }
+                last_metrics[i] = *v;
+            }
+        }
+
+        if t % interval == 0 || t == sc.steps {
+            let mut rng = StdRng::seed_from_u64(sub_seed(sc.seed, SEED_EVAL_ENV));
+            eval_env.reseed_noise(sub_seed(sc.seed, SEED_EVAL_NOISE));
+            let ev = evaluate(agent.actor(), &mut eval_env, sc.eval.episodes, &mut rng)?;
+            if !ev.tar.is_finite() {
+                return Err(diverged("the evaluation return", ev.tar, t));
+            }
+            let mut row = vec![
+                t.to_string(),
+                format!("{:.3}", start.elapsed().as_secs_f64()),
+                updates.to_string(),
+                episodes.to_string(),
+                fmt(last_ret),
+            ];
+            row.extend(last_metrics.iter().map(|v| fmt(*v)));
+            row.extend([
+                fmt(ev.tar),
+                fmt(ev.tar_std),
+                fmt(ev.fluct),
+                fmt(ev.fluct_std),
+            ]);
+            header.step = t;
+            let tensors = agent.tensors()?;
+            checkpoint::save(&ckpt_dir.join("last.safetensors"), &header, &tensors)?;
+            if ev.tar > best_tar {
+                best_tar = ev.tar;
+                checkpoint::save(&ckpt_dir.join("best.safetensors"), &header, &tensors)?;
+            }
+            log.push(&row)?;
+            final_tar = ev.tar;
+            final_fluct = ev.fluct;
+        }
+        if t % 200 == 0 || t == sc.steps {
+            progress.set(
+                t,
+                &format!(
+                    "return {} eval {}",
+                    fmt_short(last_ret),
+                    fmt_short(final_tar)
+                ),
+            );
+        }
+    }
+    progress.finish(&format!("eval TAR {}", fmt_short(final_tar)));
+    Ok(TrainOutcome {
+        steps: sc.steps,
+        final_tar,
+        final_fluct,
+        best_tar,
+        wall_s: start.elapsed().as_secs_f64(),
+    })
+}

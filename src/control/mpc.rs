@@ -1,0 +1,392 @@
+//! Receding-horizon model predictive control on a task's differentiable [`Model`], the paper's
+//! noise-free MPC baseline (§4.2, Fig. 2, Table 1): at every step the controller reads the true
+//! state, plans H normalised actions, applies the first and shifts the plan (warm start).
+//!
+//! **Problem** — minimise over z = (a_0, …, a_{H−1}) ∈ [−1, 1]^{H×act_dim}
+//!   J(z) = −Σ_{k<H} γ^k r_k,   (s_{k+1}, r_k, d_{k+1}) = Model::step(s_k, a_k),
+//! no terminal value. By default (`mask_done: false`) the rollout does not stop at a terminal
+//! step: a plan that leaves the track keeps paying its growing tracking cost (which has a
+//! gradient) and the terminal penalty at every step it is off. Masking rewards after the done, as
+//! INFADP's rollout does (`mask_done: true`), makes "leave the track early" a local minimum: the
+//! penalty is a constant without gradient and any delay of the exit adds cost, so from a bad
+//! start the optimiser drives off (measured on vehicle-sine with H = 30).
+//!
+//! **Solver** — projected damped Newton (Bertsekas' projected Newton with Levenberg damping):
+//! 1. One batched reverse-mode pass gives ∇J at z and at z ± ε e_j for every coordinate j
+//!    (2n + 1 plans, n = H·act_dim, in one batch); the Hessian is the central difference of those
+//!    gradients, symmetrised.
+//! 2. Coordinates at a bound whose gradient points outwards are held (the active set); for the
+//!    others the step solves (H_FF + μI) d = −∇J_F by Cholesky for several damping levels
+//!    μ ∈ `damping` × mean|diag H|; each candidate is clipped to the box.
+//! 3. All candidates are scored in one batched forward pass; the best replaces z if it lowers J,
+//!    otherwise (or when the decrease is below `tol`) the iteration stops.
+//!
+//! Plans stay `margin` inside ±1 so that z ± ε never reaches the model's action clip (whose
+//! gradient is zero outside the box). The rollouts run in f64.
+//!
+//! Measured with the defaults (H = 20, 3 iterations per step, 20 at an episode's start), 10
+//! evaluation episodes of seed 0, noise-free, one thread: vehicle-dlc TAR −0.904 ± 0.440,
+//! fluctuation 0.0129, vehicle-sine TAR −0.871 ± 0.403, no episode terminated, about 1–2 s of
+//! CPU per 200-step episode (`cargo test --test vehicle measure_mpc -- --ignored --nocapture`).
+
+use candle_core::{DType, Device, IndexOp, Tensor, Var};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use serde::{Deserialize, Serialize};
+
+use crate::envs::{Env, Model};
+use crate::metrics::{Episode, Evaluation, fluctuation, mean_std};
+use crate::scenario::EnvConfig;
+use crate::{Error, Result};
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct MpcConfig {
+    /// Planning horizon H in model steps (20 = 2 s on the vehicle task).
+    pub horizon: usize,
+    /// Newton iterations per control step (from the shifted plan).
+    pub iterations: usize,
+    /// Newton iterations at the first step of an episode (from zero actions).
+    pub first_iterations: usize,
+    /// Discount of the planning cost (1: the undiscounted return the TAR measures).
+    pub gamma: f64,
+    /// Finite-difference step for the Hessian, in normalised action units.
+    pub fd_step: f64,
+    /// Plans stay this far inside [−1, 1].
+    pub margin: f64,
+    /// Damping levels tried at every iteration, relative to mean|diag H|.
+    pub damping: Vec<f64>,
+    /// Stop iterating when J falls by less than this.
+    pub tol: f64,
+    /// Zero the rewards after a terminal step inside the plan (see the module documentation).
+    pub mask_done: bool,
+}
+
+impl Default for MpcConfig {
+    fn default() -> Self {
+        MpcConfig {
+            horizon: 20,
+            iterations: 3,
+            first_iterations: 20,
+            gamma: 1.0,
+            fd_step: 1e-4,
+            margin: 1e-3,
+            damping: vec![1e-4, 1e-2, 1e-1, 1.0, 10.0],
+            tol: 1e-9,
+            mask_done: false,
+        }
+    }
+}
+
+impl MpcConfig {
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        if self.horizon == 0 || self.horizon > 200 {
+            return Err(format!(
+                "mpc.horizon must be between 1 and 200 (got {})",
+                self.horizon
+            ));
+        }
+        if !(self.gamma.is_finite() && self.gamma > 0.0 && self.gamma <= 1.0) {
+            return Err(format!("mpc.gamma must be in (0, 1] (got {})", self.gamma));
+        }
+        if !(self.fd_step > 0.0 && self.margin > self.fd_step && self.margin < 0.5) {
+            return Err("mpc: need 0 < fd_step < margin < 0.5".into());
+        }
+        if self.damping.is_empty() || self.damping.iter().any(|d| !(d.is_finite() && *d >= 0.0)) {
+            return Err("mpc.damping must be a non-empty list of numbers >= 0".into());
+        }
+        Ok(())
+    }
+}
+
+/// Something that acts on an env from its true state (and, if it likes, the observation).
+pub trait Controller {
+    /// Episode start.
+    fn reset(&mut self);
+    /// Normalised action in [−1, 1]^act_dim.
+    fn act(&mut self, true_state: &[f64], obs: &[f64]) -> Result<Vec<f64>>;
+}
+
+/// The receding-horizon controller.
+pub struct Mpc<'a> {
+    model: &'a dyn Model,
+    cfg: MpcConfig,
+    /// The current plan, H × act_dim, row-major.
+    plan: Vec<f64>,
+    fresh: bool,
+}
+
+impl<'a> Mpc<'a> {
+    pub fn new(model: &'a dyn Model, cfg: MpcConfig) -> Result<Self> {
+        cfg.validate().map_err(Error::config)?;
+        let n = cfg.horizon * model.act_dim();
+        Ok(Mpc {
+            model,
+            cfg,
+            plan: vec![0.0; n],
+            fresh: true,
+        })
+    }
+
+    /// The plan after the last `act` (H × act_dim).
+    pub fn plan(&self) -> &[f64] {
+        &self.plan
+    }
+
+    /// Planning cost J of each of `plans` ([m, n]) from `s0` ([1, state_dim]) → [m].
+    fn cost(&self, s0: &Tensor, plans: &Tensor) -> candle_core::Result<Tensor> {
+        let m = plans.dim(0)?;
+        let a_dim = self.model.act_dim();
+        let z = plans.reshape((m, self.cfg.horizon, a_dim))?;
+        let mut state = s0.broadcast_as((m, s0.dim(1)?))?.contiguous()?;
+        let mut alive = Tensor::ones(m, DType::F64, &Device::Cpu)?;
+        let mut cost = Tensor::zeros(m, DType::F64, &Device::Cpu)?;
+        let mut disc = 1.0;
+        for k in 0..self.cfg.horizon {
+            let a = z.i((.., k, ..))?.contiguous()?;
+            let st = self.model.step(&state, &a)?;
+            cost = (cost - ((st.reward * &alive)? * disc)?)?;
+            if self.cfg.mask_done {
+                alive = (&alive * (1.0 - st.done)?)?;
+            }
+            state = st.state;
+            disc *= self.cfg.gamma;
+        }
+        Ok(cost)
+    }
+
+    fn newton(&mut self, s0: &Tensor, iters: usize) -> Result<()> {
+        let n = self.plan.len();
+        let (eps, lim) = (self.cfg.fd_step, 1.0 - self.cfg.margin);
+        let dev = Device::Cpu;
+        for _ in 0..iters {
+            // 1. Gradients at z and z ± ε e_j in one batch.
+            let z = &self.plan;
+            let mut rows = Vec::with_capacity((2 * n + 1) * n);
+            rows.extend_from_slice(z);
+            for j in 0..n {
+                for sign in [1.0, -1.0] {
+                    let mut r = z.clone();
+                    r[j] += sign * eps;
+                    rows.extend(r);
+                }
+            }
+            let var = Var::from_tensor(&Tensor::from_vec(rows, (2 * n + 1, n), &dev)?)?;
+            let costs = self.cost(s0, var.as_tensor())?;
+            let grads = costs.sum_all()?.backward()?;
+            let g_all = grads
+                .get(var.as_tensor())
+                .ok_or_else(|| Error::config("mpc: the model gives no gradient for the action"))?
+                .to_vec2::<f64>()?;
+            let j0 = costs.i(0)?.to_scalar::<f64>()?;
+            let g = &g_all[0];
+            let mut h = vec![0.0; n * n];
+            for j in 0..n {
+                for i in 0..n {
+                    h[i * n + j] = (g_all[1 + 2 * j][i] - g_all[2 + 2 * j][i]) / (2.0 * eps);
+                }
+            }
+            for i in 0..n {
+                for j in 0..i {
+                    let s = 0.5 * (h[i * n + j] + h[j * n + i]);
+                    h[i * n + j] = s;
+                    h[j * n + i] = s;
+                }
+            }
+            // 2. Active set and damped Newton candidates.
+            let free: Vec<usize> = (0..n)
+                .filter(|&i| {
+                    !((z[i] >= lim - 1e-12 && g[i] < 0.0) || (z[i] <= -lim + 1e-12 && g[i] > 0.0))
+                })
+                .collect();
+            if free.is_empty() {
+                break;
+            }
+            let nf = free.len();
+            let scale = free.iter().map(|&i| h[i * n + i].abs()).sum::<f64>() / nf as f64 + 1e-12;
+            let mut cands: Vec<f64> = Vec::new();
+            let mut count = 0;
+            for mu in &self.cfg.damping {
+                let mut a = vec![0.0; nf * nf];
+                for (p, &i) in free.iter().enumerate() {
+                    for (q, &j) in free.iter().enumerate() {
+                        a[p * nf + q] = h[i * n + j];
+                    }
+                    a[p * nf + p] += mu * scale;
+                }
+                let rhs: Vec<f64> = free.iter().map(|&i| -g[i]).collect();
+                if let Some(d) = cholesky_solve(&mut a, &rhs, nf) {
+                    let mut c = z.clone();
+                    for (p, &i) in free.iter().enumerate() {
+                        c[i] = (c[i] + d[p]).clamp(-lim, lim);
+                    }
+                    cands.extend(c);
+                    count += 1;
+                }
+            }
+            // A projected gradient step as the fallback when no damping level gives a PD system.
+            if count == 0 {
+                let mut c = z.clone();
+                for &i in &free {
+                    c[i] = (c[i] - g[i] / scale).clamp(-lim, lim);
+                }
+                cands.extend(c);
+                count = 1;
+            }
+            // 3. Score all candidates at once; keep the best if it improves.
+            let ct = Tensor::from_vec(cands.clone(), (count, n), &dev)?;
+            let jc = self.cost(s0, &ct)?.to_vec1::<f64>()?;
+            let (best, jb) = jc
+                .iter()
+                .copied()
+                .enumerate()
+                .filter(|(_, v)| v.is_finite())
+                .fold((usize::MAX, f64::INFINITY), |acc, (i, v)| {
+                    if v < acc.1 { (i, v) } else { acc }
+                });
+            if best == usize::MAX || jb >= j0 {
+                break;
+            }
+            self.plan.copy_from_slice(&cands[best * n..(best + 1) * n]);
+            if j0 - jb < self.cfg.tol {
+                break;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Controller for Mpc<'_> {
+    fn reset(&mut self) {
+        self.plan.iter_mut().for_each(|v| *v = 0.0);
+        self.fresh = true;
+    }
+
+    fn act(&mut self, true_state: &[f64], _obs: &[f64]) -> Result<Vec<f64>> {
+        let a = self.model.act_dim();
+        let s0 = Tensor::from_vec(true_state.to_vec(), (1, true_state.len()), &Device::Cpu)?;
+        let iters = if self.fresh {
+            self.cfg.first_iterations
+        } else {
+            // Warm start: shift the previous plan by one step, repeating its last action.
+            let n = self.plan.len();
+            self.plan.copy_within(a.., 0);
+            let last = self.plan[n - 2 * a..n - a].to_vec();
+            self.plan[n - a..].copy_from_slice(&last);
+            self.cfg.iterations
+        };
+        self.fresh = false;
+        self.newton(&s0, iters)?;
+        Ok(self.plan[..a].to_vec())
+    }
+}
+
+/// Solve A x = b for symmetric A (n × n, row-major, overwritten by its Cholesky factor);
+/// `None` when A is not positive definite.
+fn cholesky_solve(a: &mut [f64], b: &[f64], n: usize) -> Option<Vec<f64>> {
+    for j in 0..n {
+        let mut d = a[j * n + j];
+        for k in 0..j {
+            d -= a[j * n + k] * a[j * n + k];
+        }
+        if !(d > 0.0) || !d.is_finite() {
+            return None;
+        }
+        let d = d.sqrt();
+        a[j * n + j] = d;
+        for i in j + 1..n {
+            let mut s = a[i * n + j];
+            for k in 0..j {
+                s -= a[i * n + k] * a[j * n + k];
+            }
+            a[i * n + j] = s / d;
+        }
+    }
+    let mut y = b.to_vec();
+    for i in 0..n {
+        for k in 0..i {
+            y[i] -= a[i * n + k] * y[k];
+        }
+        y[i] /= a[i * n + i];
+    }
+    for i in (0..n).rev() {
+        for k in i + 1..n {
+            y[i] -= a[k * n + i] * y[k];
+        }
+        y[i] /= a[i * n + i];
+    }
+    Some(y)
+}
+
+/// Roll `ctrl` for `n` episodes on `env` (noise-free), with the same per-episode record and
+/// summary as [`crate::metrics::evaluate`].
+pub fn evaluate_controller(
+    env: &mut dyn Env,
+    ctrl: &mut dyn Controller,
+    n: usize,
+    rng: &mut StdRng,
+) -> Result<Evaluation> {
+    let mut episodes = Vec::with_capacity(n);
+    for _ in 0..n {
+        let mut obs = env.reset(rng);
+        let init_state = env.true_state();
+        ctrl.reset();
+        let (mut ret, mut actions, mut terminated) = (0.0, Vec::new(), false);
+        for _ in 0..env.max_steps() {
+            let a = ctrl.act(&env.true_state(), &obs)?;
+            let st = env.step(&a)?;
+            actions.push(a);
+            ret += st.reward;
+            obs = st.obs;
+            if st.terminated {
+                terminated = true;
+                break;
+            }
+            if st.truncated {
+                break;
+            }
+        }
+        episodes.push(Episode {
+            ret,
+            len: actions.len(),
+            fluctuation: fluctuation(&actions),
+            init_state,
+            terminated,
+        });
+    }
+    let rets: Vec<f64> = episodes.iter().map(|e| e.ret).collect();
+    let fl: Vec<f64> = episodes.iter().map(|e| e.fluctuation).collect();
+    let (tar, tar_std) = mean_std(&rets);
+    let (fluct, fluct_std) = mean_std(&fl);
+    Ok(Evaluation {
+        episodes,
+        tar,
+        tar_std,
+        fluct,
+        fluct_std,
+    })
+}
+
+/// MPC on `env_name` for `episodes` episodes without observation noise. Initial states come
+/// from the same stream as `smode eval` with this seed (`sub_seed(seed, SEED_EVAL_ENV)`), so a
+/// policy and MPC evaluated with one seed start from the same states.
+pub fn evaluate_mpc(
+    env_name: &str,
+    env_cfg: &EnvConfig,
+    episodes: usize,
+    seed: u64,
+    cfg: &MpcConfig,
+) -> Result<Evaluation> {
+    let mut env = crate::envs::make_env(env_name, env_cfg)?;
+    let model = crate::envs::make_model(env_name, env_cfg)?.ok_or_else(|| {
+        Error::config(format!(
+            "MPC needs a differentiable model; {env_name} has none"
+        ))
+    })?;
+    let mut mpc = Mpc::new(model.as_ref(), cfg.clone())?;
+    let mut rng = StdRng::seed_from_u64(crate::params::sub_seed(
+        seed,
+        crate::algos::trainer::SEED_EVAL_ENV,
+    ));
+    evaluate_controller(env.as_mut(), &mut mpc, episodes, &mut rng)
+}
