@@ -6,8 +6,8 @@ use std::collections::HashMap;
 
 use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::VarMap;
+use rand::SeedableRng;
 use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
 use smode::checkpoint::{Header, load, load_into, save};
 use smode::nets::lipsnet::{JacobianOrder, LipsNet, LipsNetConfig};
 use smode::nets::ltc::{Ltc, LtcConfig};
@@ -15,7 +15,7 @@ use smode::nets::{Activation, Actor, Head};
 use smode::params::{seeded_var_builder, vars_with_prefix};
 
 mod common;
-use common::{R, grad_check, randn, set_elem, vals};
+use common::{R, grad_check, randn, vals};
 
 fn small_ltc_cfg() -> LtcConfig {
     LtcConfig {

@@ -108,14 +108,29 @@ fn controller(cli: &Cli, a: &EvalArgs, name: &str) -> Result<()> {
     let cfg = smode::control::mpc::MpcConfig::default();
     let ev = smode::control::mpc::evaluate_mpc(env, &sc.env_config, a.episodes, seed, &cfg)?;
     let out_dir = cli.runs_dir().join(format!("mpc-{env}"));
-    std::fs::create_dir_all(&out_dir).with_context(|| format!("cannot create {}; pass a writable --out", out_dir.display()))?;
+    std::fs::create_dir_all(&out_dir)
+        .with_context(|| format!("cannot create {}; pass a writable --out", out_dir.display()))?;
     let noise = NoiseSpec::default();
-    write_atomic(&out_dir.join("eval.csv"), smode::metrics::eval_csv(&noise, &ev)?.as_bytes())?;
-    write_atomic(&out_dir.join("episodes.csv"), smode::metrics::episodes_csv(&ev, |_| None)?.as_bytes())?;
-    write_atomic(&out_dir.join("mpc.yaml"), serde_yaml_ng::to_string(&cfg)?.as_bytes())?;
+    write_atomic(
+        &out_dir.join("eval.csv"),
+        smode::metrics::eval_csv(&noise, &ev)?.as_bytes(),
+    )?;
+    write_atomic(
+        &out_dir.join("episodes.csv"),
+        smode::metrics::episodes_csv(&ev, |_| None)?.as_bytes(),
+    )?;
+    write_atomic(
+        &out_dir.join("mpc.yaml"),
+        serde_yaml_ng::to_string(&cfg)?.as_bytes(),
+    )?;
     println!(
         "mpc {env}  episodes {}  TAR {:.3} ± {:.3}  fluctuation {:.5} ± {:.5}  -> {}",
-        a.episodes, ev.tar, ev.tar_std, ev.fluct, ev.fluct_std, out_dir.display()
+        a.episodes,
+        ev.tar,
+        ev.tar_std,
+        ev.fluct,
+        ev.fluct_std,
+        out_dir.display()
     );
     Ok(())
 }
