@@ -9,7 +9,7 @@ use candle_core::{DType, Device, Tensor};
 use rand::rngs::StdRng;
 
 use crate::Result;
-use crate::envs::NoisyEnv;
+use crate::envs::{Env, NoisyEnv};
 use crate::nets::{Actor, Head};
 
 /// Mean and population standard deviation.
@@ -111,14 +111,29 @@ pub fn evaluate(
     rng: &mut StdRng,
 ) -> Result<Evaluation> {
     let mut policy = Policy::new(actor);
+    run_episodes(env, n, rng, &mut |obs, _true_state, start| {
+        if start {
+            policy.reset();
+        }
+        policy.act(obs)
+    })
+}
+
+/// Run `n` episodes of `env`, acting with `act(observation, true state, episode start)`, and
+/// summarise them: the one episode loop behind every evaluation (policies and controllers).
+pub fn run_episodes(
+    env: &mut dyn Env,
+    n: usize,
+    rng: &mut StdRng,
+    act: &mut dyn FnMut(&[f64], &[f64], bool) -> Result<Vec<f64>>,
+) -> Result<Evaluation> {
     let mut episodes = Vec::with_capacity(n);
     for _ in 0..n {
         let mut obs = env.reset(rng);
-        let init_state = env.inner.true_state();
-        policy.reset();
+        let init_state = env.true_state();
         let (mut ret, mut actions, mut terminated) = (0.0, Vec::new(), false);
-        for _ in 0..env.inner.max_steps() {
-            let a = policy.act(&obs)?;
+        for t in 0..env.max_steps() {
+            let a = act(&obs, &env.true_state(), t == 0)?;
             let st = env.step(&a)?;
             actions.push(a);
             ret += st.reward;

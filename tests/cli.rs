@@ -114,7 +114,7 @@ fn riccati_optimal_return(x0: [f64; 2]) -> f64 {
 }
 
 #[test]
-fn lqr_mlp_reaches_riccati_optimum_within_2_percent() {
+fn lqr_mlp_reaches_riccati_optimum_within_2_percent_and_noise_raises_fluctuation() {
     let (tmp, dir) = trained();
     let o = smode(
         &[
@@ -152,11 +152,9 @@ fn lqr_mlp_reaches_riccati_optimum_within_2_percent() {
         "TAR {got} is {:.2}% worse than the Riccati optimum {best}",
         (ratio - 1.0) * 100.0
     );
-}
 
-#[test]
-fn observation_noise_raises_the_fluctuation_ratio() {
-    let (tmp, dir) = trained();
+    // Observation noise raises the fluctuation ratio. One test with the check above: both write
+    // the run's eval/gaussian-0/ files, so as two parallel tests they would race.
     let mut fl = Vec::new();
     for noise in ["0", "0.1"] {
         // No --run: the newest run under --out is evaluated, and the command says so.

@@ -17,8 +17,7 @@
 //! state starts from zero at the first policy step.
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::path::Path;
 
 use candle_core::{D, DType, Device, Tensor};
 use candle_nn::{Init, VarBuilder, VarMap};
@@ -28,18 +27,16 @@ use rand_distr::{Distribution, Normal, StandardNormal};
 
 use super::replay::{Batch, Replay};
 use super::trainer::{
-    SEED_ENV, SEED_EVAL_ENV, SEED_EVAL_NOISE, SEED_EXPLORE, SEED_REPLAY, SEED_TRAIN_NOISE,
-    SEED_WEIGHTS, TrainOutcome,
+    Counters, Recorder, SEED_ENV, SEED_EXPLORE, SEED_REPLAY, SEED_TRAIN_NOISE, SEED_WEIGHTS,
+    TrainOutcome, fmt_short,
 };
-use crate::checkpoint::{self, Header};
+use crate::checkpoint::Header;
 use crate::envs::NoisyEnv;
-use crate::metrics::evaluate;
 use crate::nets::layers::{Activation, is_buffer};
 use crate::nets::{Actor, Head, NetsConfig};
 use crate::optim::Adam;
 use crate::params::{sub_seed, vars_with_prefix};
 use crate::progress::Progress;
-use crate::rundir::{CHECKPOINT_DIR, PROGRESS_FILE, write_atomic};
 use crate::scenario::Scenario;
 use crate::{Error, Result};
 
@@ -354,50 +351,6 @@ pub(crate) fn check_loop(algo: &str, l: &LoopConfig) -> std::result::Result<(), 
 // The loop
 // ---------------------------------------------------------------------------------------------
 
-struct ProgressLog {
-    path: PathBuf,
-    rows: Vec<String>,
-}
-
-impl ProgressLog {
-    fn new(dir: &Path, metric_names: &[&str]) -> Self {
-        let mut header = vec!["step", "wall_s", "updates", "episodes", "train_return"];
-        header.extend_from_slice(metric_names);
-        header.extend_from_slice(&[
-            "eval_tar",
-            "eval_tar_std",
-            "eval_fluctuation",
-            "eval_fluctuation_std",
-        ]);
-        ProgressLog {
-            path: dir.join(PROGRESS_FILE),
-            rows: vec![header.join(",")],
-        }
-    }
-    fn push(&mut self, fields: &[String]) -> Result<()> {
-        self.rows.push(fields.join(","));
-        let mut text = self.rows.join("\n");
-        text.push('\n');
-        write_atomic(&self.path, text.as_bytes())
-    }
-}
-
-fn fmt(x: f64) -> String {
-    if x.is_nan() {
-        String::new()
-    } else {
-        format!("{x}")
-    }
-}
-
-fn fmt_short(x: f64) -> String {
-    if x.is_nan() {
-        "-".into()
-    } else {
-        format!("{x:.2}")
-    }
-}
-
 /// Build the scenario's off-policy agent for a task of these sizes.
 pub fn make_agent(
     sc: &Scenario,
@@ -452,15 +405,7 @@ pub fn train_offpolicy(sc: &Scenario, algo: &str, dir: &Path, quiet: bool) -> Re
     let mut explore_rng = StdRng::seed_from_u64(sub_seed(sc.seed, SEED_EXPLORE));
     let mut replay_rng = StdRng::seed_from_u64(sub_seed(sc.seed, SEED_REPLAY));
 
-    let ckpt_dir = dir.join(CHECKPOINT_DIR);
-    std::fs::create_dir_all(&ckpt_dir).map_err(|source| Error::Write {
-        path: ckpt_dir.clone(),
-        source,
-    })?;
-    let mut log = ProgressLog::new(dir, names);
-    let mut progress = Progress::new(sc.steps, "train", quiet);
-    let start = Instant::now();
-    let mut header = Header {
+    let header = Header {
         env: sc.env.clone(),
         net: sc.net.clone(),
         algo: algo.into(),
@@ -468,12 +413,14 @@ pub fn train_offpolicy(sc: &Scenario, algo: &str, dir: &Path, quiet: bool) -> Re
         act_dim,
         step: 0,
     };
+    let mut rec = Recorder::new(dir, names, header)?;
+    let mut progress = Progress::new(sc.steps, "train", quiet);
 
     let mut obs = env.reset(&mut env_rng);
     let mut policy_state: Option<Tensor> = None;
     let (mut ep_ret, mut last_ret, mut episodes, mut updates) = (0.0, f64::NAN, 0u64, 0u64);
     let mut last_metrics = vec![f64::NAN; names.len()];
-    let (mut best_tar, mut final_tar, mut final_fluct) = (f64::NEG_INFINITY, f64::NAN, f64::NAN);
+    let ckpt_dir = rec.checkpoint_dir().to_path_buf();
     let interval = if sc.eval.interval == 0 {
         sc.steps
     } else {
@@ -538,36 +485,21 @@ pub fn train_offpolicy(sc: &Scenario, algo: &str, dir: &Path, quiet: bool) -> Re
         }
 
         if t % interval == 0 || t == sc.steps {
-            let mut rng = StdRng::seed_from_u64(sub_seed(sc.seed, SEED_EVAL_ENV));
-            eval_env.reseed_noise(sub_seed(sc.seed, SEED_EVAL_NOISE));
-            let ev = evaluate(agent.actor(), &mut eval_env, sc.eval.episodes, &mut rng)?;
-            if !ev.tar.is_finite() {
-                return Err(diverged("the evaluation return", ev.tar, t));
-            }
-            let mut row = vec![
-                t.to_string(),
-                format!("{:.3}", start.elapsed().as_secs_f64()),
-                updates.to_string(),
-                episodes.to_string(),
-                fmt(last_ret),
-            ];
-            row.extend(last_metrics.iter().map(|v| fmt(*v)));
-            row.extend([
-                fmt(ev.tar),
-                fmt(ev.tar_std),
-                fmt(ev.fluct),
-                fmt(ev.fluct_std),
-            ]);
-            header.step = t;
+            let counters = Counters {
+                step: t,
+                updates,
+                episodes,
+                last_return: last_ret,
+            };
             let tensors = agent.tensors()?;
-            checkpoint::save(&ckpt_dir.join("last.safetensors"), &header, &tensors)?;
-            if ev.tar > best_tar {
-                best_tar = ev.tar;
-                checkpoint::save(&ckpt_dir.join("best.safetensors"), &header, &tensors)?;
-            }
-            log.push(&row)?;
-            final_tar = ev.tar;
-            final_fluct = ev.fluct;
+            rec.evaluate(
+                sc,
+                &counters,
+                &last_metrics,
+                agent.actor(),
+                &tensors,
+                &mut eval_env,
+            )?;
         }
         if t % 200 == 0 || t == sc.steps {
             progress.set(
@@ -575,17 +507,11 @@ pub fn train_offpolicy(sc: &Scenario, algo: &str, dir: &Path, quiet: bool) -> Re
                 &format!(
                     "return {} eval {}",
                     fmt_short(last_ret),
-                    fmt_short(final_tar)
+                    fmt_short(rec.last_tar())
                 ),
             );
         }
     }
-    progress.finish(&format!("eval TAR {}", fmt_short(final_tar)));
-    Ok(TrainOutcome {
-        steps: sc.steps,
-        final_tar,
-        final_fluct,
-        best_tar,
-        wall_s: start.elapsed().as_secs_f64(),
-    })
+    progress.finish(&format!("eval TAR {}", fmt_short(rec.last_tar())));
+    Ok(rec.outcome(sc.steps))
 }

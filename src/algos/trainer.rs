@@ -73,6 +73,119 @@ fn fmt(x: f64) -> String {
     }
 }
 
+/// What every training loop does at an evaluation: evaluate with the run's evaluation seeds,
+/// append the `progress.csv` row, keep the last and best checkpoints; and the final outcome.
+pub struct Recorder {
+    log: ProgressLog,
+    ckpt_dir: PathBuf,
+    header: Header,
+    start: Instant,
+    best_tar: f64,
+    final_tar: f64,
+    final_fluct: f64,
+}
+
+/// Counters a loop reports with each evaluation row.
+pub struct Counters {
+    pub step: u64,
+    pub updates: u64,
+    pub episodes: u64,
+    /// Return of the last finished training episode (NaN before the first).
+    pub last_return: f64,
+}
+
+impl Recorder {
+    pub fn new(dir: &Path, metric_names: &[&str], header: Header) -> Result<Self> {
+        let ckpt_dir = dir.join(CHECKPOINT_DIR);
+        std::fs::create_dir_all(&ckpt_dir).map_err(|source| Error::Write {
+            path: ckpt_dir.clone(),
+            source,
+        })?;
+        Ok(Recorder {
+            log: ProgressLog::new(dir, metric_names),
+            ckpt_dir,
+            header,
+            start: Instant::now(),
+            best_tar: f64::NEG_INFINITY,
+            final_tar: f64::NAN,
+            final_fluct: f64::NAN,
+        })
+    }
+
+    pub fn checkpoint_dir(&self) -> &Path {
+        &self.ckpt_dir
+    }
+
+    pub fn last_tar(&self) -> f64 {
+        self.final_tar
+    }
+
+    /// Evaluate `actor`, write the row and the checkpoints (`tensors` is every tensor of the run).
+    pub fn evaluate(
+        &mut self,
+        sc: &Scenario,
+        c: &Counters,
+        metrics: &[f64],
+        actor: &dyn crate::nets::Actor,
+        tensors: &std::collections::HashMap<String, candle_core::Tensor>,
+        eval_env: &mut NoisyEnv,
+    ) -> Result<()> {
+        let mut rng = StdRng::seed_from_u64(sub_seed(sc.seed, SEED_EVAL_ENV));
+        eval_env.reseed_noise(sub_seed(sc.seed, SEED_EVAL_NOISE));
+        let ev = evaluate(actor, eval_env, sc.eval.episodes, &mut rng)?;
+        if !ev.tar.is_finite() {
+            return Err(Error::Diverged(format!(
+                "the evaluation return became {} at step {}; the last good checkpoint is in {}",
+                ev.tar,
+                c.step,
+                self.ckpt_dir.display()
+            )));
+        }
+        let mut row = vec![
+            c.step.to_string(),
+            format!("{:.3}", self.start.elapsed().as_secs_f64()),
+            c.updates.to_string(),
+            c.episodes.to_string(),
+            fmt(c.last_return),
+        ];
+        row.extend(metrics.iter().map(|v| fmt(*v)));
+        row.extend([
+            fmt(ev.tar),
+            fmt(ev.tar_std),
+            fmt(ev.fluct),
+            fmt(ev.fluct_std),
+        ]);
+        self.header.step = c.step;
+        checkpoint::save(
+            &self.ckpt_dir.join("last.safetensors"),
+            &self.header,
+            tensors,
+        )?;
+        if ev.tar > self.best_tar {
+            self.best_tar = ev.tar;
+            checkpoint::save(
+                &self.ckpt_dir.join("best.safetensors"),
+                &self.header,
+                tensors,
+            )?;
+        }
+        self.log.push(&row)?;
+        self.final_tar = ev.tar;
+        self.final_fluct = ev.fluct;
+        Ok(())
+    }
+
+    pub fn outcome(&self, steps: u64) -> TrainOutcome {
+        TrainOutcome {
+            steps,
+            final_tar: self.final_tar,
+            final_fluct: self.final_fluct,
+            best_tar: self.best_tar,
+            wall_s: self.start.elapsed().as_secs_f64(),
+        }
+    }
+}
+
 /// Train with the scenario's algorithm. `dir` is the run directory (config already written).
 pub fn train(sc: &Scenario, dir: &Path, quiet: bool) -> Result<TrainOutcome> {
     match super::canonical_algo(sc.algo_name())? {
@@ -114,16 +227,7 @@ pub fn train_infadp(sc: &Scenario, dir: &Path, quiet: bool) -> Result<TrainOutco
     let mut replay_rng = StdRng::seed_from_u64(sub_seed(sc.seed, SEED_REPLAY));
     let explore = Normal::new(0.0, cfg.explore_std.max(1e-300)).expect("std validated");
 
-    let ckpt_dir = dir.join(CHECKPOINT_DIR);
-    std::fs::create_dir_all(&ckpt_dir).map_err(|source| Error::Write {
-        path: ckpt_dir.clone(),
-        source,
-    })?;
-    let mut log = ProgressLog::new(dir, infadp::METRICS);
-    let mut progress = Progress::new(sc.steps, "train", quiet);
-    let start = Instant::now();
-
-    let mut header = Header {
+    let header = Header {
         env: sc.env.clone(),
         net: sc.net.clone(),
         algo: "infadp".into(),
@@ -131,11 +235,12 @@ pub fn train_infadp(sc: &Scenario, dir: &Path, quiet: bool) -> Result<TrainOutco
         act_dim,
         step: 0,
     };
+    let mut rec = Recorder::new(dir, infadp::METRICS, header)?;
+    let mut progress = Progress::new(sc.steps, "train", quiet);
     let mut obs = env.reset(&mut env_rng);
     let mut policy_state: Option<candle_core::Tensor> = None;
     let (mut ep_ret, mut last_ret, mut episodes, mut updates) = (0.0, f64::NAN, 0u64, 0u64);
     let mut last_metrics = [f64::NAN; 3];
-    let (mut best_tar, mut final_tar, mut final_fluct) = (f64::NEG_INFINITY, f64::NAN, f64::NAN);
     let interval = if sc.eval.interval == 0 {
         sc.steps
     } else {
@@ -189,7 +294,7 @@ pub fn train_infadp(sc: &Scenario, dir: &Path, quiet: bool) -> Result<TrainOutco
                         return Err(Error::Diverged(format!(
                             "{} became {v} at step {t}; the last good checkpoint is in {}",
                             infadp::METRICS[i],
-                            ckpt_dir.display()
+                            rec.checkpoint_dir().display()
                         )));
                     }
                     last_metrics[i] = *v;
@@ -198,38 +303,21 @@ pub fn train_infadp(sc: &Scenario, dir: &Path, quiet: bool) -> Result<TrainOutco
         }
 
         if t % interval == 0 || t == sc.steps {
-            let mut rng = StdRng::seed_from_u64(sub_seed(sc.seed, SEED_EVAL_ENV));
-            eval_env.reseed_noise(sub_seed(sc.seed, SEED_EVAL_NOISE));
-            let ev = evaluate(
-                agent.actor.as_ref(),
-                &mut eval_env,
-                sc.eval.episodes,
-                &mut rng,
-            )?;
-            let mut row = vec![
-                t.to_string(),
-                format!("{:.3}", start.elapsed().as_secs_f64()),
-                updates.to_string(),
-                episodes.to_string(),
-                fmt(last_ret),
-            ];
-            row.extend(last_metrics.iter().map(|v| fmt(*v)));
-            row.extend([
-                fmt(ev.tar),
-                fmt(ev.tar_std),
-                fmt(ev.fluct),
-                fmt(ev.fluct_std),
-            ]);
-            header.step = t;
+            let counters = Counters {
+                step: t,
+                updates,
+                episodes,
+                last_return: last_ret,
+            };
             let tensors = agent.tensors()?;
-            checkpoint::save(&ckpt_dir.join("last.safetensors"), &header, &tensors)?;
-            if ev.tar > best_tar {
-                best_tar = ev.tar;
-                checkpoint::save(&ckpt_dir.join("best.safetensors"), &header, &tensors)?;
-            }
-            log.push(&row)?;
-            final_tar = ev.tar;
-            final_fluct = ev.fluct;
+            rec.evaluate(
+                sc,
+                &counters,
+                &last_metrics,
+                agent.actor.as_ref(),
+                &tensors,
+                &mut eval_env,
+            )?;
         }
         if t % 200 == 0 || t == sc.steps {
             progress.set(
@@ -237,22 +325,16 @@ pub fn train_infadp(sc: &Scenario, dir: &Path, quiet: bool) -> Result<TrainOutco
                 &format!(
                     "return {} eval {}",
                     fmt_short(last_ret),
-                    fmt_short(final_tar)
+                    fmt_short(rec.last_tar())
                 ),
             );
         }
     }
-    progress.finish(&format!("eval TAR {}", fmt_short(final_tar)));
-    Ok(TrainOutcome {
-        steps: sc.steps,
-        final_tar,
-        final_fluct,
-        best_tar,
-        wall_s: start.elapsed().as_secs_f64(),
-    })
+    progress.finish(&format!("eval TAR {}", fmt_short(rec.last_tar())));
+    Ok(rec.outcome(sc.steps))
 }
 
-fn fmt_short(x: f64) -> String {
+pub fn fmt_short(x: f64) -> String {
     if x.is_nan() {
         "-".into()
     } else {

@@ -35,7 +35,7 @@ use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
 
 use crate::envs::{Env, Model};
-use crate::metrics::{Episode, Evaluation, fluctuation, mean_std};
+use crate::metrics::Evaluation;
 use crate::scenario::EnvConfig;
 use crate::{Error, Result};
 
@@ -326,44 +326,11 @@ pub fn evaluate_controller(
     n: usize,
     rng: &mut StdRng,
 ) -> Result<Evaluation> {
-    let mut episodes = Vec::with_capacity(n);
-    for _ in 0..n {
-        let mut obs = env.reset(rng);
-        let init_state = env.true_state();
-        ctrl.reset();
-        let (mut ret, mut actions, mut terminated) = (0.0, Vec::new(), false);
-        for _ in 0..env.max_steps() {
-            let a = ctrl.act(&env.true_state(), &obs)?;
-            let st = env.step(&a)?;
-            actions.push(a);
-            ret += st.reward;
-            obs = st.obs;
-            if st.terminated {
-                terminated = true;
-                break;
-            }
-            if st.truncated {
-                break;
-            }
+    crate::metrics::run_episodes(env, n, rng, &mut |obs, true_state, start| {
+        if start {
+            ctrl.reset();
         }
-        episodes.push(Episode {
-            ret,
-            len: actions.len(),
-            fluctuation: fluctuation(&actions),
-            init_state,
-            terminated,
-        });
-    }
-    let rets: Vec<f64> = episodes.iter().map(|e| e.ret).collect();
-    let fl: Vec<f64> = episodes.iter().map(|e| e.fluctuation).collect();
-    let (tar, tar_std) = mean_std(&rets);
-    let (fluct, fluct_std) = mean_std(&fl);
-    Ok(Evaluation {
-        episodes,
-        tar,
-        tar_std,
-        fluct,
-        fluct_std,
+        ctrl.act(true_state, obs)
     })
 }
 

@@ -107,3 +107,31 @@ impl NoisyEnv {
         Ok(step)
     }
 }
+
+/// A noisy env is an env: what it observes is noisy, everything else is the inner task's.
+impl Env for NoisyEnv {
+    fn name(&self) -> &str {
+        self.inner.name()
+    }
+    fn obs_dim(&self) -> usize {
+        self.inner.obs_dim()
+    }
+    fn act_dim(&self) -> usize {
+        self.inner.act_dim()
+    }
+    fn state_dim(&self) -> usize {
+        self.inner.state_dim()
+    }
+    fn max_steps(&self) -> usize {
+        self.inner.max_steps()
+    }
+    fn reset(&mut self, rng: &mut StdRng) -> Vec<f64> {
+        NoisyEnv::reset(self, rng)
+    }
+    fn step(&mut self, action: &[f64]) -> Result<Step> {
+        NoisyEnv::step(self, action)
+    }
+    fn true_state(&self) -> Vec<f64> {
+        self.inner.true_state()
+    }
+}
