@@ -159,6 +159,16 @@ impl Scenario {
                 crate::algos::ALGO_NAMES.join(", ")
             ));
         }
+        if self.algo_name() == "infadp"
+            && crate::envs::make_model(&self.env, &self.env_config)
+                .map_err(|e| e.to_string())?
+                .is_none()
+        {
+            return Err(format!(
+                "infadp needs a differentiable model of the task and {} has none; use --algo dsac, sac or td3",
+                self.env
+            ));
+        }
         if self.steps == 0 {
             return Err("steps must be at least 1".into());
         }

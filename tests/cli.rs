@@ -346,6 +346,11 @@ fn bad_scenarios_are_rejected() {
 fn impossible_values_are_rejected() {
     let t = scratch();
     fails(
+        &["train", "--env", "walker2d", "--algo", "infadp"],
+        t.path(),
+        "infadp needs a differentiable model of the task and walker2d has none",
+    );
+    fails(
         &["train", "--noise=-0.1"],
         t.path(),
         "noise level must be a finite number >= 0",
