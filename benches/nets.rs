@@ -1,7 +1,8 @@
 //! Actor costs at Walker2d sizes (obs 17, act 6), one thread:
 //!   action_latency_us <net> <median>     batch-1 forward with carried state (a rollout step)
 //!   fwd_bwd_ms <net> <median>            batch-256 forward + backward of mean(output) + penalty
-//! Run: cargo bench --bench nets
+//! Run: cargo bench --bench nets   (SMODE_BENCH_NETS=smode,mlp picks nets; SMODE_PLAIN_KERNELS=1
+//! runs the plain candle ops instead of the fused kernels, for a before/after in one session)
 
 use std::time::Instant;
 
@@ -26,7 +27,11 @@ fn main() -> anyhow::Result<()> {
     nets.mlp.hidden = vec![256, 256, 256];
     nets.lipsnet.hidden = vec![256, 256, 256];
     nets.ltc.input_hidden = vec![256, 256, 256];
+    let only = std::env::var("SMODE_BENCH_NETS").unwrap_or_default();
     for net in ["mlp", "smode", "lipsnet", "ltc"] {
+        if !only.is_empty() && !only.split(',').any(|n| n == net) {
+            continue;
+        }
         let map = VarMap::new();
         let actor = build_actor(
             net,

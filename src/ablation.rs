@@ -8,11 +8,11 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use rand::SeedableRng;
-use rand::rngs::StdRng;
+use rand_chacha::ChaCha12Rng;
 use serde::{Deserialize, Serialize};
 use serde_yaml_ng::Value;
 
-use crate::envs::{NoiseKind, NoiseSpec, NoisyEnv};
+use crate::envs::{NoiseKind, NoisyEnv};
 use crate::metrics::{evaluate, mean_std};
 use crate::params::sub_seed;
 use crate::plot::{Panel, Series, save_png};
@@ -208,17 +208,15 @@ pub fn run_job(job: &Job, eval_episodes: usize) -> Result<RunResult> {
     crate::algos::trainer::train(&job.scenario, &job.dir, true)?;
     let run = crate::checkpoint::load_run(&job.dir, "last")?;
     let sc = &job.scenario;
-    let noise = NoiseSpec {
-        kind: sc.noise.kind,
-        level: sc.noise.level,
-    };
+    let noise = sc.noise.clone();
     let inner = crate::envs::make_env(&sc.env, &sc.env_config)?;
     let mut env = NoisyEnv::new(
         inner,
         noise,
         sub_seed(sc.seed, crate::algos::trainer::SEED_EVAL_NOISE),
     );
-    let mut rng = StdRng::seed_from_u64(sub_seed(sc.seed, crate::algos::trainer::SEED_EVAL_ENV));
+    let mut rng =
+        ChaCha12Rng::seed_from_u64(sub_seed(sc.seed, crate::algos::trainer::SEED_EVAL_ENV));
     let ev = evaluate(run.actor.as_ref(), &mut env, eval_episodes, &mut rng)?;
     let r = RunResult {
         variant: job.variant.clone(),

@@ -40,6 +40,17 @@ impl Header {
 }
 
 pub fn save(path: &Path, header: &Header, tensors: &HashMap<String, Tensor>) -> Result<()> {
+    save_with_meta(path, header, tensors, &HashMap::new())
+}
+
+/// [`save`] with extra metadata entries (strings, so f64 values survive exactly: the training
+/// loop keeps its resume state there, see `algos::trainer`). Header keys win over `extra`.
+pub fn save_with_meta(
+    path: &Path,
+    header: &Header,
+    tensors: &HashMap<String, Tensor>,
+    extra: &HashMap<String, String>,
+) -> Result<()> {
     let mut names: Vec<&String> = tensors.keys().collect();
     names.sort();
     let mut views = Vec::with_capacity(names.len());
@@ -62,12 +73,129 @@ pub fn save(path: &Path, header: &Header, tensors: &HashMap<String, Tensor>) -> 
             )
         })
         .collect();
-    let bytes =
-        safetensors::serialize(st, Some(header.to_map())).map_err(|e| Error::Checkpoint {
-            path: path.to_path_buf(),
-            msg: e.to_string(),
-        })?;
+    let mut meta = extra.clone();
+    meta.extend(header.to_map());
+    let sum = checksum(
+        &meta,
+        views
+            .iter()
+            .map(|(n, shape, bytes)| (n.as_str(), "F32", shape.as_slice(), bytes.as_slice())),
+    );
+    meta.insert(CHECKSUM_KEY.into(), sum);
+    let bytes = safetensors::serialize(st, Some(meta)).map_err(|e| Error::Checkpoint {
+        path: path.to_path_buf(),
+        msg: e.to_string(),
+    })?;
     write_atomic(path, &bytes)
+}
+
+/// Metadata key of the integrity checksum. Checkpoints written before it existed lack it and
+/// load unchecked.
+pub const CHECKSUM_KEY: &str = "checksum";
+const CHECKSUM_ALGO: &str = "fnv1a64";
+
+/// 64-bit FNV-1a. Not cryptographic: it guards against torn writes and flipped bits, not against
+/// someone forging a checkpoint, and it needs no dependency.
+struct Fnv1a64(u64);
+
+impl Fnv1a64 {
+    fn new() -> Self {
+        Fnv1a64(0xcbf2_9ce4_8422_2325)
+    }
+    fn bytes(&mut self, b: &[u8]) {
+        for &x in b {
+            self.0 ^= u64::from(x);
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    /// Length-prefixed, so that moving bytes from one field to the next changes the hash.
+    fn field(&mut self, b: &[u8]) {
+        self.bytes(&(b.len() as u64).to_le_bytes());
+        self.bytes(b);
+    }
+}
+
+/// Checksum over every metadata entry but the checksum itself and every tensor (name, dtype,
+/// shape, bytes), both in sorted order so it does not depend on the file's layout.
+fn checksum<'a>(
+    meta: &HashMap<String, String>,
+    tensors: impl Iterator<Item = (&'a str, &'a str, &'a [usize], &'a [u8])>,
+) -> String {
+    let mut h = Fnv1a64::new();
+    let mut keys: Vec<&String> = meta.keys().filter(|k| *k != CHECKSUM_KEY).collect();
+    keys.sort();
+    for k in keys {
+        h.field(k.as_bytes());
+        h.field(meta[k].as_bytes());
+    }
+    let mut ts: Vec<_> = tensors.collect();
+    ts.sort_by(|a, b| a.0.cmp(b.0));
+    for (name, dtype, shape, data) in ts {
+        h.field(name.as_bytes());
+        h.field(dtype.as_bytes());
+        h.bytes(&(shape.len() as u64).to_le_bytes());
+        for d in shape {
+            h.bytes(&(*d as u64).to_le_bytes());
+        }
+        h.field(data);
+    }
+    format!("{CHECKSUM_ALGO}:{:016x}", h.0)
+}
+
+fn corrupted(path: &Path, what: String) -> Error {
+    Error::Corrupted {
+        path: path.to_path_buf(),
+        what,
+    }
+}
+
+/// Parse the file and check its checksum where it has one: truncated, torn or edited bytes give
+/// [`Error::Corrupted`] before anything reads the header's values or the tensors.
+fn parse_verified<'a>(
+    path: &Path,
+    bytes: &'a [u8],
+) -> Result<(HashMap<String, String>, safetensors::SafeTensors<'a>)> {
+    let (_, md) = safetensors::SafeTensors::read_metadata(bytes).map_err(|e| {
+        corrupted(
+            path,
+            format!("truncated or corrupted (not a readable safetensors file: {e})"),
+        )
+    })?;
+    let meta = md.metadata().clone().unwrap_or_default();
+    let st = safetensors::SafeTensors::deserialize(bytes).map_err(|e| {
+        corrupted(
+            path,
+            format!("truncated or corrupted (not a readable safetensors file: {e})"),
+        )
+    })?;
+    if let Some(stored) = meta.get(CHECKSUM_KEY) {
+        let views = st.tensors();
+        let dtypes: Vec<String> = views
+            .iter()
+            .map(|(_, v)| format!("{:?}", v.dtype()))
+            .collect();
+        let got = checksum(
+            &meta,
+            views
+                .iter()
+                .zip(&dtypes)
+                .map(|((n, v), d)| (n.as_str(), d.as_str(), v.shape(), v.data())),
+        );
+        if &got != stored {
+            return Err(corrupted(path, "corrupted (checksum mismatch)".into()));
+        }
+    }
+    Ok((meta, st))
+}
+
+/// Check that the checkpoint at `path` is readable and intact (its checksum matches, where it
+/// has one) without building any tensor; returns its metadata header.
+pub fn verify(path: &Path) -> Result<HashMap<String, String>> {
+    let bytes = std::fs::read(path).map_err(|source| Error::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    Ok(parse_verified(path, &bytes)?.0)
 }
 
 pub struct Loaded {
@@ -84,17 +212,10 @@ pub fn load(path: &Path) -> Result<Loaded> {
         path: path.to_path_buf(),
         source,
     })?;
-    let (_, md) = safetensors::SafeTensors::read_metadata(&bytes).map_err(|e| {
-        cerr(format!(
-            "not a readable safetensors file ({e}); it may be truncated or corrupted"
-        ))
-    })?;
-    let meta = md.metadata().clone().unwrap_or_default();
+    let (meta, st) = parse_verified(path, &bytes)?;
     if meta.get("format").map(String::as_str) != Some(FORMAT) {
         return Err(cerr("not an smode checkpoint (no smode header)".into()));
     }
-    let st = safetensors::SafeTensors::deserialize(&bytes)
-        .map_err(|e| cerr(format!("corrupted tensor data ({e})")))?;
     let mut tensors = HashMap::new();
     for (name, view) in st.tensors() {
         if view.dtype() != safetensors::Dtype::F32 {
@@ -200,8 +321,13 @@ pub fn load_run(dir: &Path, which: &str) -> Result<TrainedRun> {
         )));
     }
     if !dir.is_dir() {
+        let what = if dir.exists() {
+            "is not a directory"
+        } else {
+            "does not exist"
+        };
         return Err(Error::config(format!(
-            "run directory {} does not exist; pass --run <dir> of a trained run",
+            "run directory {} {what}; pass --run <dir> of a trained run",
             dir.display()
         )));
     }
@@ -217,6 +343,12 @@ pub fn load_run(dir: &Path, which: &str) -> Result<TrainedRun> {
     let path = dir
         .join(crate::rundir::CHECKPOINT_DIR)
         .join(format!("{which}.safetensors"));
+    if path.is_dir() {
+        return Err(Error::config(format!(
+            "{} is a directory, not a checkpoint file",
+            path.display()
+        )));
+    }
     if !path.is_file() {
         return Err(Error::config(format!(
             "{} is missing; the run has not reached its first evaluation yet",

@@ -76,9 +76,10 @@ pub struct FluctuationArgs {
     /// Run directory (repeat to overlay several runs in the figure).
     #[arg(long, required = true)]
     pub run: Vec<PathBuf>,
-    /// Observation noise level (default: each run's own).
-    #[arg(long)]
-    pub noise: Option<f64>,
+    /// Observation noise level: a number, or level1/level2 (the run's task's defaults; default:
+    /// each run's own).
+    #[arg(long, value_name = "L|level1|level2", allow_negative_numbers = true)]
+    pub noise: Option<String>,
     /// Observation noise kind (default: each run's own).
     #[arg(long)]
     pub noise_kind: Option<String>,
@@ -129,9 +130,10 @@ pub struct TrainArgs {
     /// Environment steps to train for.
     #[arg(long)]
     pub steps: Option<u64>,
-    /// Observation noise level (std for gaussian, half-width for uniform).
-    #[arg(long)]
-    pub noise: Option<f64>,
+    /// Observation noise level (std for gaussian, half-width for uniform): a number, or
+    /// level1/level2, the task's two default levels (docs/envs.md).
+    #[arg(long, value_name = "L|level1|level2", allow_negative_numbers = true)]
+    pub noise: Option<String>,
     /// Observation noise kind: gaussian or uniform.
     #[arg(long)]
     pub noise_kind: Option<String>,
@@ -141,6 +143,16 @@ pub struct TrainArgs {
     /// Run directory name (default: <env>-<net>-s<seed>-<UTC time>).
     #[arg(long)]
     pub name: Option<String>,
+    /// Environments stepped in parallel on worker threads (each iteration steps all of them).
+    #[arg(long, value_name = "N")]
+    pub num_envs: Option<usize>,
+    /// Continue the run in this directory from its last checkpoint (only --steps may change).
+    #[arg(long, value_name = "RUN_DIR")]
+    pub resume: Option<PathBuf>,
+    /// Save the replay buffer with every checkpoint, so a resumed run is bit-identical to an
+    /// uninterrupted one (costs disk: about 4 bytes per stored number).
+    #[arg(long)]
+    pub save_buffer: bool,
 }
 
 #[derive(Args, Debug)]
@@ -148,9 +160,10 @@ pub struct EvalArgs {
     /// Run directory (default: the newest run under --out).
     #[arg(long)]
     pub run: Option<PathBuf>,
-    /// Observation noise level (default: the run's own).
-    #[arg(long)]
-    pub noise: Option<f64>,
+    /// Observation noise level: a number, or level1/level2 (the run's task's defaults; default:
+    /// the run's own).
+    #[arg(long, value_name = "L|level1|level2", allow_negative_numbers = true)]
+    pub noise: Option<String>,
     /// Observation noise kind (default: the run's own).
     #[arg(long)]
     pub noise_kind: Option<String>,

@@ -24,10 +24,28 @@ pub enum Error {
     },
     #[error("checkpoint {path}: {msg}")]
     Checkpoint { path: PathBuf, msg: String },
+    /// A checkpoint whose bytes are not what smode wrote: `what` says how it was detected.
+    #[error(
+        "checkpoint {path} is {what}: it was torn by a crash or edited; {}",
+        corrupted_advice(path)
+    )]
+    Corrupted { path: PathBuf, what: String },
     #[error("physics fault in {env}: {msg}")]
     Physics { env: String, msg: String },
     #[error("training diverged: {0}")]
     Diverged(String),
+    /// SIGINT or SIGTERM: the run stopped after finishing its current step and writing a
+    /// checkpoint that `smode train --resume` continues from.
+    #[error(
+        "interrupted at step {step}; checkpoint written to {}; continue with: smode train --resume {}",
+        checkpoint.display(),
+        run.display()
+    )]
+    Interrupted {
+        step: u64,
+        checkpoint: PathBuf,
+        run: PathBuf,
+    },
     #[error("tensor error: {0}")]
     Candle(#[from] candle_core::Error),
     #[error("csv error: {0}")]
@@ -39,5 +57,14 @@ pub type Result<T> = std::result::Result<T, Error>;
 impl Error {
     pub fn config(msg: impl Into<String>) -> Self {
         Error::Config(msg.into())
+    }
+}
+
+/// What to do about a corrupted checkpoint: the run's other checkpoint is usually intact.
+fn corrupted_advice(path: &std::path::Path) -> &'static str {
+    if path.file_stem().is_some_and(|s| s == "best") {
+        "use last.safetensors (--checkpoint last) or retrain"
+    } else {
+        "use best.safetensors (--checkpoint best) or retrain"
     }
 }

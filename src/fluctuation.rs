@@ -6,7 +6,7 @@
 //! frequencies above `cutoff` (cycles per step, Nyquist = 0.5) over the total.
 
 use rand::SeedableRng;
-use rand::rngs::StdRng;
+use rand_chacha::ChaCha12Rng;
 
 use crate::Result;
 use crate::envs::{Env, NoiseSpec, NoisyEnv};
@@ -68,7 +68,7 @@ pub fn trace(
         noise,
         crate::params::sub_seed(seed, crate::algos::trainer::SEED_EVAL_NOISE),
     );
-    let mut rng = StdRng::seed_from_u64(crate::params::sub_seed(
+    let mut rng = ChaCha12Rng::seed_from_u64(crate::params::sub_seed(
         seed,
         crate::algos::trainer::SEED_EVAL_ENV,
     ));

@@ -6,7 +6,7 @@
 //! in the normalised action space [-1, 1]^act_dim, then averaged over episodes.
 
 use candle_core::{DType, Device, Tensor};
-use rand::rngs::StdRng;
+use rand_chacha::ChaCha12Rng;
 
 use crate::Result;
 use crate::envs::{Env, NoisyEnv};
@@ -108,7 +108,7 @@ pub fn evaluate(
     actor: &dyn Actor,
     env: &mut NoisyEnv,
     n: usize,
-    rng: &mut StdRng,
+    rng: &mut ChaCha12Rng,
 ) -> Result<Evaluation> {
     let mut policy = Policy::new(actor);
     run_episodes(env, n, rng, &mut |obs, _true_state, start| {
@@ -124,7 +124,7 @@ pub fn evaluate(
 pub fn run_episodes(
     env: &mut dyn Env,
     n: usize,
-    rng: &mut StdRng,
+    rng: &mut ChaCha12Rng,
     act: &mut dyn FnMut(&[f64], &[f64], bool) -> Result<Vec<f64>>,
 ) -> Result<Evaluation> {
     let mut episodes = Vec::with_capacity(n);

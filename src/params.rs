@@ -1,6 +1,6 @@
 //! Seeded parameter creation. candle's CPU generator cannot be seeded (candle issues #2651,
 //! #3297), so `candle_nn::linear` & co. would give irreproducible weights. This `VarBuilder`
-//! backend draws every initial value from the run's `StdRng` instead, honouring the init hint
+//! backend draws every initial value from the run's `ChaCha12Rng` instead, honouring the init hint
 //! each layer passes, so models keep the candle-transformers shape `Config` + `new(vb)`.
 
 use std::sync::Mutex;
@@ -9,12 +9,12 @@ use candle_core::{DType, Device, Shape, Tensor, Var};
 use candle_nn::init::{FanInOut, NormalOrUniform};
 use candle_nn::{Init, VarBuilder, VarMap};
 use rand::SeedableRng;
-use rand::rngs::StdRng;
+use rand_chacha::ChaCha12Rng;
 use rand_distr::{Distribution, Normal, Uniform};
 
 pub struct SeededBackend {
     map: VarMap,
-    rng: Mutex<StdRng>,
+    rng: Mutex<ChaCha12Rng>,
 }
 
 impl SeededBackend {
@@ -123,7 +123,7 @@ impl candle_nn::var_builder::SimpleBackend for SeededBackend {
 pub fn seeded_var_builder(map: &VarMap, seed: u64, dtype: DType) -> VarBuilder<'static> {
     let backend = SeededBackend {
         map: map.clone(),
-        rng: Mutex::new(StdRng::seed_from_u64(seed)),
+        rng: Mutex::new(ChaCha12Rng::seed_from_u64(seed)),
     };
     VarBuilder::from_backend(Box::new(backend), dtype, Device::Cpu)
 }
@@ -148,4 +148,43 @@ pub fn sub_seed(seed: u64, purpose: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
+}
+
+/// The exact position of a generator (seed, stream, word position) as JSON, so that a resumed
+/// run draws the same numbers the uninterrupted run would have drawn.
+pub fn rng_to_json(rng: &ChaCha12Rng) -> serde_json::Value {
+    let seed: String = rng.get_seed().iter().map(|b| format!("{b:02x}")).collect();
+    serde_json::json!({
+        "seed": seed,
+        "stream": rng.get_stream().to_string(),
+        "word_pos": rng.get_word_pos().to_string(),
+    })
+}
+
+/// Inverse of [`rng_to_json`]; `what` names the generator in the error.
+pub fn rng_from_json(
+    v: &serde_json::Value,
+    what: &str,
+) -> std::result::Result<ChaCha12Rng, String> {
+    let bad = || format!("resume state: random generator {what} is malformed");
+    let hex = v.get("seed").and_then(|s| s.as_str()).ok_or_else(bad)?;
+    if hex.len() != 64 {
+        return Err(bad());
+    }
+    let mut seed = [0u8; 32];
+    for (i, b) in seed.iter_mut().enumerate() {
+        *b = u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).map_err(|_| bad())?;
+    }
+    let num = |k: &str| -> std::result::Result<u128, String> {
+        v.get(k)
+            .and_then(|s| s.as_str())
+            .and_then(|s| s.parse::<u128>().ok())
+            .ok_or_else(bad)
+    };
+    let stream = u64::try_from(num("stream")?).map_err(|_| bad())?;
+    let pos = num("word_pos")?;
+    let mut rng = ChaCha12Rng::from_seed(seed);
+    rng.set_stream(stream);
+    rng.set_word_pos(pos);
+    Ok(rng)
 }

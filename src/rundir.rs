@@ -5,17 +5,29 @@
 use std::fs;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use crate::{Error, Result};
 
+/// Replace `path` with `bytes` so that any reader, and any crash, sees either the old file or
+/// the complete new one: write a temp file beside it, fsync it, rename it over `path`, fsync the
+/// directory (the rename itself is only durable once the directory entry is on disk).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = path.parent().unwrap_or(Path::new("."));
+    // A bare file name has the empty path as parent; the directory is then the current one.
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().to_string())
         .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    // pid + counter: ablation workers write from several threads of one process, and a stale
+    // temp file of a crashed process with the same pid is simply overwritten.
+    static SEQ: AtomicU64 = AtomicU64::new(0);
+    let seq = SEQ.fetch_add(1, Ordering::Relaxed);
+    let tmp = dir.join(format!(".{name}.tmp{}-{seq}", std::process::id()));
     let werr = |source| Error::Write {
         path: path.to_path_buf(),
         source,
@@ -24,16 +36,36 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         let mut f = fs::File::create(&tmp)?;
         f.write_all(bytes)?;
         f.sync_all()?;
+        drop(f);
         fs::rename(&tmp, path)?;
-        if let Ok(d) = fs::File::open(dir) {
-            let _ = d.sync_all();
-        }
-        Ok(())
+        sync_dir(dir)
     })();
     if res.is_err() {
         let _ = fs::remove_file(&tmp);
     }
     res.map_err(werr)
+}
+
+/// fsync a directory so that entries just created or renamed in it survive a crash. Filesystems
+/// that cannot sync directories (they answer EINVAL, or forbid opening one) are accepted: there
+/// the rename is as durable as the filesystem makes it.
+pub fn sync_dir(dir: &Path) -> std::io::Result<()> {
+    let d = match fs::File::open(dir) {
+        Ok(d) => d,
+        Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => return Ok(()),
+        Err(e) => return Err(e),
+    };
+    match d.sync_all() {
+        Err(e)
+            if matches!(
+                e.kind(),
+                std::io::ErrorKind::InvalidInput | std::io::ErrorKind::Unsupported
+            ) =>
+        {
+            Ok(())
+        }
+        r => r,
+    }
 }
 
 /// Seconds since the epoch formatted as UTC `YYYYmmdd-HHMMSS` (no date crate needed).
@@ -79,7 +111,14 @@ pub fn create_run_dir(out: &Path, base: &str) -> Result<PathBuf> {
         };
         let dir = out.join(name);
         match fs::create_dir(&dir) {
-            Ok(()) => return Ok(dir),
+            Ok(()) => {
+                // The new entry in `out` must reach the disk before files inside it matter.
+                sync_dir(out).map_err(|source| Error::Write {
+                    path: out.to_path_buf(),
+                    source,
+                })?;
+                return Ok(dir);
+            }
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
             Err(source) => return Err(Error::Write { path: dir, source }),
         }

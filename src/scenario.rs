@@ -23,8 +23,11 @@ pub struct Scenario {
     /// Empty: the env's default algorithm.
     pub algo: String,
     pub seed: u64,
-    /// Environment steps to train for.
+    /// Environment steps to train for (summed over all environments).
     pub steps: u64,
+    /// Environments stepped in parallel while training (`--num-envs`); each iteration steps all
+    /// of them once, so one iteration is `num_envs` environment steps.
+    pub num_envs: usize,
     pub noise: NoiseSpec,
     pub env_config: EnvConfig,
     pub nets: NetsConfig,
@@ -43,6 +46,7 @@ impl Default for Scenario {
             algo: String::new(),
             seed: 0,
             steps: 80_000,
+            num_envs: 1,
             noise: NoiseSpec::default(),
             env_config: EnvConfig::default(),
             nets: NetsConfig::default(),
@@ -131,6 +135,7 @@ impl Scenario {
             .as_ref()
             .map(|(n, _)| n.clone())
             .unwrap_or_else(|| "command line".into());
+        resolve_noise_level(&mut value).map_err(|e| Error::config(format!("{origin}: {e}")))?;
         let sc: Scenario = serde_path_to_error::deserialize(value).map_err(|e| {
             let path = e.path().to_string();
             let inner = e.into_inner();
@@ -172,8 +177,19 @@ impl Scenario {
         if self.steps == 0 {
             return Err("steps must be at least 1".into());
         }
-        if self.eval.episodes == 0 {
-            return Err("eval.episodes must be at least 1".into());
+        if self.num_envs == 0 || self.num_envs > 256 {
+            return Err(format!(
+                "num_envs must be between 1 and 256 (got {}); use e.g. --num-envs 4",
+                self.num_envs
+            ));
+        }
+        // Episode results are preallocated: an absurd count must fail here, not abort on OOM
+        // after the run directory exists.
+        if self.eval.episodes == 0 || self.eval.episodes > 1_000_000 {
+            return Err(format!(
+                "eval.episodes must be between 1 and 1000000 (got {})",
+                self.eval.episodes
+            ));
         }
         self.noise.validate()?;
         self.nets.validate()?;
@@ -187,10 +203,11 @@ impl Scenario {
                 .init_low
                 .iter()
                 .zip(&self.env_config.init_high)
-                .any(|(l, h)| !(l <= h) || !l.is_finite() || !h.is_finite())
+                // The box is sampled uniformly: its width must be finite too.
+                .any(|(l, h)| !(l <= h) || !(h - l).is_finite())
         {
             return Err(
-                "env_config.init_low and init_high must be finite, of equal length, low <= high"
+                "env_config.init_low and init_high must be finite, of equal length, low <= high, with a finite width"
                     .into(),
             );
         }
@@ -239,6 +256,59 @@ pub fn set_path(root: &mut Value, key: &str, raw: &str) -> Result<()> {
         }
         cur = map.entry(k).or_insert(Value::Null);
     }
+    Ok(())
+}
+
+/// `noise.level` is a number or the name of one of the task's default levels (`level1`,
+/// `level2`: `envs::noise_levels`). Names are resolved here, once every layer is merged and the
+/// task is final: the number replaces the name, and the name is recorded in `noise.level_name`,
+/// so a run's config.yaml holds both and loads back to the same number. A number keeps a
+/// recorded name only while it still equals that level of this task: a later `--noise 0.3`, or
+/// the config reused for another task, does not leave a stale name behind.
+fn resolve_noise_level(value: &mut Value) -> std::result::Result<(), String> {
+    let env = match value.get("env") {
+        Some(Value::String(e)) => e.clone(),
+        Some(_) => return Ok(()), // serde reports the wrong type
+        None => "lqr".to_string(),
+    };
+    let Some(noise) = value.get_mut("noise").and_then(Value::as_mapping_mut) else {
+        return Ok(());
+    };
+    let mut spec = NoiseSpec::default();
+    match noise.get("level") {
+        Some(Value::String(s)) => spec.set_level(s, &env)?,
+        level @ (Some(Value::Number(_)) | None) => {
+            let n = level
+                .and_then(Value::as_f64)
+                .unwrap_or(NoiseSpec::default().level);
+            let Some(name) = noise.get("level_name").and_then(Value::as_str) else {
+                return Ok(());
+            };
+            if crate::envs::canonical_env(&env).is_err() {
+                return Ok(()); // validation names the unknown env
+            }
+            spec.set_level(name, &env).map_err(|_| {
+                format!(
+                    "noise.level_name '{name}' must be {}; select a level by name with noise.level",
+                    crate::envs::LEVEL_NAMES.join(" or ")
+                )
+            })?;
+            if spec.level_name.is_none() || n != spec.level {
+                noise.remove("level_name");
+            }
+            return Ok(());
+        }
+        // A list, mapping or null: the same error as a bad string, naming the choices.
+        Some(other) => {
+            let text = serde_yaml_ng::to_string(other).unwrap_or_default();
+            spec.set_level(&text.trim().replace('\n', " "), &env)?
+        }
+    }
+    noise.insert("level".into(), Value::Number(spec.level.into()));
+    match spec.level_name {
+        Some(name) => noise.insert("level_name".into(), Value::String(name)),
+        None => noise.remove("level_name"),
+    };
     Ok(())
 }
 

@@ -2,9 +2,9 @@
 
 use candle_core::{DType, Device, Tensor, Var};
 use rand::{Rng, SeedableRng};
-use smode::nets::kernels::{synaptic_drive, synaptic_drive_reference};
+use smode::nets::kernels::{gelu, synaptic_drive, synaptic_drive_reference};
 
-fn rand_t(rng: &mut rand::rngs::StdRng, shape: &[usize], lo: f32, hi: f32) -> Tensor {
+fn rand_t(rng: &mut rand_chacha::ChaCha12Rng, shape: &[usize], lo: f32, hi: f32) -> Tensor {
     let n: usize = shape.iter().product();
     Tensor::from_vec(
         (0..n)
@@ -30,7 +30,7 @@ fn close(a: &Tensor, b: &Tensor, what: &str) {
 
 #[test]
 fn synaptic_drive_matches_plain_ops() {
-    let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+    let mut rng = rand_chacha::ChaCha12Rng::seed_from_u64(3);
     for (b, n_pre, n_post) in [(1, 1, 1), (5, 7, 3), (64, 64, 4), (3, 2, 9)] {
         let x = Var::from_tensor(&rand_t(&mut rng, &[b, n_pre], -2.0, 2.0)).unwrap();
         let gamma = rand_t(&mut rng, &[n_pre, n_post], 3.0, 8.0);
@@ -72,4 +72,86 @@ fn synaptic_drive_rejects_mismatched_shapes() {
     let x = Tensor::zeros((2, 3), DType::F32, &Device::Cpu).unwrap();
     let p = Tensor::zeros((3, 4, 2), DType::F32, &Device::Cpu).unwrap();
     assert!(synaptic_drive(&x, &p).is_err());
+}
+
+/// Values and gradients of `x ↦ Σ mix·f(x)` for the fused GELU and candle's `gelu_erf`.
+fn gelu_pair(x: &Var, mix: &Tensor) -> [(Tensor, Tensor); 2] {
+    let fused = gelu(x.as_tensor()).unwrap();
+    let plain = x.as_tensor().gelu_erf().unwrap();
+    let gf = (&fused * mix)
+        .unwrap()
+        .sum_all()
+        .unwrap()
+        .backward()
+        .unwrap();
+    let gp = (&plain * mix)
+        .unwrap()
+        .sum_all()
+        .unwrap()
+        .backward()
+        .unwrap();
+    [
+        (fused, plain),
+        (
+            gf.get(x.as_tensor()).unwrap().clone(),
+            gp.get(x.as_tensor()).unwrap().clone(),
+        ),
+    ]
+}
+
+#[test]
+fn gelu_matches_candle_gelu_erf_f32() {
+    let mut rng = rand_chacha::ChaCha12Rng::seed_from_u64(7);
+    // A dense sweep through the approximation's regimes (tails, the kink near 0, |x| ≫ 1), and
+    // random batches of the sizes the critics use (odd lengths exercise the vector remainder).
+    let sweep: Vec<f32> = (-2000..=2000).map(|i| i as f32 * 0.006).collect();
+    let mut inputs = vec![Tensor::from_vec(sweep, (4001,), &Device::Cpu).unwrap()];
+    for shape in [&[1usize, 1][..], &[3, 7], &[2, 33, 17], &[256, 256]] {
+        inputs.push((rand_t(&mut rng, shape, -6.0, 6.0) * 1.5).unwrap());
+    }
+    inputs.push(
+        Tensor::new(
+            &[
+                -1e4f32, -90.0, -20.0, -9.0, 0.0, 1e-30, 9.0, 20.0, 90.0, 1e4,
+            ],
+            &Device::Cpu,
+        )
+        .unwrap(),
+    );
+    for x in inputs {
+        let mix = rand_t(&mut rng, x.dims(), -1.0, 1.0);
+        let x = Var::from_tensor(&x).unwrap();
+        let [(vf, vp), (gf, gp)] = gelu_pair(&x, &mix);
+        assert_eq!(vf.dtype(), DType::F32);
+        assert_eq!(vf.dims(), vp.dims());
+        close(&vf, &vp, "gelu value");
+        close(&gf, &gp, "gelu grad");
+    }
+}
+
+#[test]
+fn gelu_matches_candle_gelu_erf_f64_and_strided_input() {
+    let mut rng = rand_chacha::ChaCha12Rng::seed_from_u64(8);
+    let x = rand_t(&mut rng, &[5, 9], -5.0, 5.0)
+        .to_dtype(DType::F64)
+        .unwrap();
+    let mix = rand_t(&mut rng, &[5, 9], -1.0, 1.0)
+        .to_dtype(DType::F64)
+        .unwrap();
+    let x = Var::from_tensor(&x).unwrap();
+    let [(vf, vp), (gf, gp)] = gelu_pair(&x, &mix);
+    assert_eq!(vf.dtype(), DType::F64);
+    // f64 uses libm's erf, as candle: equal to rounding.
+    for (a, b) in [(&vf, &vp), (&gf, &gp)] {
+        let d = (a - b).unwrap().abs().unwrap().max_all().unwrap();
+        assert!(
+            d.to_scalar::<f64>().unwrap() < 1e-6,
+            "f64 gelu differs by {d}"
+        );
+    }
+    // A transposed (non-contiguous) input gives the transposed result.
+    let xt = rand_t(&mut rng, &[6, 4], -3.0, 3.0);
+    let t = xt.t().unwrap();
+    assert!(!t.is_contiguous());
+    close(&gelu(&t).unwrap(), &t.gelu_erf().unwrap(), "strided gelu");
 }

@@ -240,35 +240,33 @@ fn physics_fault_terminates_and_is_counted() {
     assert_eq!(env.faults(), 1);
 }
 
-/// Every task, 2,000 random agent steps with Gaussian observation noise, resetting at episode
+/// Every task (the ten MuJoCo tasks, and LQR and the vehicle tasks beside them), 2,000 random
+/// agent steps with Gaussian observation noise at the task's `level2`, resetting at episode
 /// ends: no errors, finite observations of the right size.
 #[test]
 fn random_action_smoke_all_tasks_with_noise() {
     quiet_mujoco();
-    use rand::rngs::StdRng;
     use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha12Rng;
     use smode::envs::{NoiseKind, NoiseSpec, NoisyEnv, make_env};
     let cfg = smode::scenario::EnvConfig::default();
     let start = std::time::Instant::now();
-    for task in Task::ALL {
-        // Noise of the order of a few percent of the typical observation scale.
-        let level = match task {
-            Task::InvertedPendulum | Task::InvertedDoublePendulum | Task::Reacher => 0.01,
-            Task::Pusher | Task::Humanoid => 0.02,
-            _ => 0.05,
-        };
-        let spec = NoiseSpec {
+    for task in smode::envs::ENV_NAMES {
+        // Each task's stronger default level (issue #4, acceptance item 3).
+        let mut spec = NoiseSpec {
             kind: NoiseKind::Gaussian,
-            level,
+            ..NoiseSpec::default()
         };
-        let mut env = NoisyEnv::new(make_env(task.name(), &cfg).unwrap(), spec, 3);
+        spec.set_level("level2", task).unwrap();
+        assert_eq!(spec.level, smode::envs::noise_levels(task).unwrap()[1]);
+        let mut env = NoisyEnv::new(make_env(task, &cfg).unwrap(), spec, 3);
         let (obs_dim, act_dim) = (env.inner.obs_dim(), env.inner.act_dim());
-        let mut rng = StdRng::seed_from_u64(11);
+        let mut rng = ChaCha12Rng::seed_from_u64(11);
         let mut obs = env.reset(&mut rng);
         let mut episodes = 0;
         for _ in 0..2000 {
             assert_eq!(obs.len(), obs_dim);
-            assert!(obs.iter().all(|v| v.is_finite()), "{}", task.name());
+            assert!(obs.iter().all(|v| v.is_finite()), "{task}");
             let a: Vec<f64> = (0..act_dim).map(|_| rng.random_range(-1.0..=1.0)).collect();
             let s = env.step(&a).unwrap();
             assert!(s.reward.is_finite());
@@ -279,7 +277,7 @@ fn random_action_smoke_all_tasks_with_noise() {
             }
         }
         assert_eq!(env.inner.true_state().len(), env.inner.state_dim());
-        eprintln!("{}: 2000 steps, {episodes} episode ends", task.name());
+        eprintln!("{task}: 2000 steps, {episodes} episode ends");
     }
     eprintln!("smoke: {:.1} s", start.elapsed().as_secs_f64());
 }
@@ -290,8 +288,8 @@ fn random_action_smoke_all_tasks_with_noise() {
 fn reset_distributions() {
     quiet_mujoco();
     use rand::SeedableRng;
-    use rand::rngs::StdRng;
-    let mut rng = StdRng::seed_from_u64(5);
+    use rand_chacha::ChaCha12Rng;
+    let mut rng = ChaCha12Rng::seed_from_u64(5);
     for task in Task::ALL {
         let mut env = MjEnv::new(task).unwrap();
         let (q0, v0) = (env.qpos().to_vec(), env.qvel().to_vec());

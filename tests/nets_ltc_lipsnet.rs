@@ -7,7 +7,7 @@ use std::collections::HashMap;
 use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::VarMap;
 use rand::SeedableRng;
-use rand::rngs::StdRng;
+use rand_chacha::ChaCha12Rng;
 use smode::checkpoint::{Header, load, load_into, save};
 use smode::nets::lipsnet::{JacobianOrder, LipsNet, LipsNetConfig};
 use smode::nets::ltc::{Ltc, LtcConfig};
@@ -52,7 +52,7 @@ fn ltc_gradients_match_finite_differences() {
         let map = VarMap::new();
         let vb = seeded_var_builder(&map, 3, DType::F64);
         let net = Ltc::new(&cfg, 3, 2, head, vb.pp("actor")).unwrap();
-        let mut rng = StdRng::seed_from_u64(7);
+        let mut rng = ChaCha12Rng::seed_from_u64(7);
         let obs = Var::from_tensor(&randn(&mut rng, &[2, 3])).unwrap();
         let s0 = Var::from_tensor(&(randn(&mut rng, &[2, 4]) * 0.5).unwrap()).unwrap();
         let out_dim = head.out_dim(2);
@@ -119,7 +119,7 @@ fn lipsnet_gradients_match_finite_differences() {
         let map = VarMap::new();
         let vb = seeded_var_builder(&map, 11, DType::F64);
         let net = LipsNet::new(&cfg, 3, 2, head, vb.pp("actor")).unwrap();
-        let mut rng = StdRng::seed_from_u64(5);
+        let mut rng = ChaCha12Rng::seed_from_u64(5);
         let obs = Var::from_tensor(&randn(&mut rng, &[3, 3])).unwrap();
         let out_dim = head.out_dim(2);
         let r = randn(&mut rng, &[3, out_dim]);
@@ -171,7 +171,7 @@ fn lipsnet_jacobian_matches_finite_differences() {
         let map = VarMap::new();
         let vb = seeded_var_builder(&map, 2, DType::F64);
         let net = LipsNet::new(&cfg, 3, 2, head, vb).unwrap();
-        let mut rng = StdRng::seed_from_u64(9);
+        let mut rng = ChaCha12Rng::seed_from_u64(9);
         let (b, n_in, n_out) = (4, 3, head.out_dim(2));
         let obs = randn(&mut rng, &[b, n_in]);
         let x = vals(&obs);
@@ -394,7 +394,7 @@ fn ltc_init_state_and_config() {
     );
 
     // Carried state changes the output; reset_state_every_step ignores it.
-    let mut rng = StdRng::seed_from_u64(1);
+    let mut rng = ChaCha12Rng::seed_from_u64(1);
     let obs = randn(&mut rng, &[2, 40]);
     let s = randn(&mut rng, &[2, 64]);
     let run = |net: &Ltc, s: Option<&Tensor>| vals(&net.forward_raw(&obs, s, false).unwrap().0);
@@ -581,7 +581,7 @@ fn roundtrip(net_name: &str, build: &dyn Fn(&VarMap, u64, bool) -> Box<dyn Actor
 
 #[test]
 fn checkpoint_roundtrip_and_shape_mismatch() {
-    let mut rng = StdRng::seed_from_u64(3);
+    let mut rng = ChaCha12Rng::seed_from_u64(3);
     let obs = randn(&mut rng, &[4, 5]).to_dtype(DType::F32).unwrap();
     roundtrip(
         "ltc",

@@ -6,7 +6,7 @@ mod common;
 use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::VarMap;
 use rand::SeedableRng;
-use rand::rngs::StdRng;
+use rand_chacha::ChaCha12Rng;
 use smode::checkpoint::{Header, load, load_into, save};
 use smode::nets::smode::{LeakMode, PenaltyAt, Schedule, Smode, SmodeConfig};
 use smode::nets::{Activation, Actor, Head};
@@ -42,7 +42,7 @@ fn theorem1_state_bound_holds_over_1000_carried_steps() {
             ..Default::default()
         };
         let (_m, net) = build(&cfg, 5, 3, Head::Deterministic, 3, DType::F64);
-        let mut rng = StdRng::seed_from_u64(9);
+        let mut rng = ChaCha12Rng::seed_from_u64(9);
         let mut state: Option<Tensor> = None;
         let n = 6 + 3 + 3;
         // Track per-neuron running min/max of g over everything each layer has seen.
@@ -113,7 +113,7 @@ fn eq15_leak_keeps_states_bounded() {
         ..Default::default()
     };
     let (_m, net) = build(&cfg, 3, 2, Head::Deterministic, 2, DType::F64);
-    let mut rng = StdRng::seed_from_u64(1);
+    let mut rng = ChaCha12Rng::seed_from_u64(1);
     let mut state: Option<Tensor> = None;
     for step in 0..500 {
         let obs = (randn(&mut rng, &[3, 3]) * 4.0).unwrap();
@@ -215,7 +215,7 @@ fn smode_gradients_match_finite_differences() {
     ];
     for (vi, (head, cfg)) in variants.iter().enumerate() {
         let (map, net) = build(cfg, 3, 2, *head, 11 + vi as u64, DType::F64);
-        let mut rng = StdRng::seed_from_u64(5);
+        let mut rng = ChaCha12Rng::seed_from_u64(5);
         let obs = Var::from_tensor(&randn(&mut rng, &[2, 3])).unwrap();
         let state =
             Var::from_tensor(&(randn(&mut rng, &[2, net.state_dim()]) * 0.5).unwrap()).unwrap();
@@ -325,4 +325,103 @@ fn checkpoint_round_trip_and_shape_mismatch() {
         err.contains("actor.") && err.contains("[4]") && err.contains("[7]"),
         "unhelpful error: {err}"
     );
+}
+
+/// The fused ODE kernel (default) against the plain candle ops of eq. 15, in f32: outputs,
+/// carried state and penalty, and the gradients w.r.t. every parameter, the observation and the
+/// incoming state, to 1e-5, for every leak mode, both schedules and both penalty readings.
+#[test]
+fn fused_ode_matches_plain_ops() {
+    let mut variants = Vec::new();
+    for leak in [LeakMode::None, LeakMode::Eq15, LeakMode::Ncps] {
+        for schedule in [Schedule::Joint, Schedule::Sequential] {
+            for penalty_at in [PenaltyAt::MeanOverUnfolds, PenaltyAt::LastUnfold] {
+                variants.push(SmodeConfig {
+                    input_hidden: vec![12],
+                    neurons: vec![7, 3, 3],
+                    unfolds: 4,
+                    elapsed_time: 1.5,
+                    leak,
+                    schedule,
+                    penalty_at,
+                    ..Default::default()
+                });
+            }
+        }
+    }
+    // The Walker2d-sized module (6 unfolds, [10, 6, 6] behind a 64-wide feature) and no input MLP.
+    variants.push(SmodeConfig {
+        input_hidden: vec![64],
+        neurons: vec![10, 6, 6],
+        ..Default::default()
+    });
+    variants.push(SmodeConfig {
+        input_hidden: vec![],
+        neurons: vec![4, 3, 3],
+        ..Default::default()
+    });
+    let close = |a: &Tensor, b: &Tensor, what: &str| {
+        let (a, b) = (vals(a), vals(b));
+        assert_eq!(a.len(), b.len(), "{what}");
+        for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+            assert!(
+                (x - y).abs() <= 1e-5 * (1.0 + x.abs().max(y.abs())),
+                "{what}[{i}]: fused {x} vs plain {y}"
+            );
+        }
+    };
+    for (vi, cfg) in variants.iter().enumerate() {
+        let (obs_dim, act, b) = (5, 3, 9);
+        let (map, mut net) = build(
+            cfg,
+            obs_dim,
+            act,
+            Head::Gaussian,
+            21 + vi as u64,
+            DType::F32,
+        );
+        let mut rng = ChaCha12Rng::seed_from_u64(vi as u64);
+        let f32t = |t: Tensor| t.to_dtype(DType::F32).unwrap();
+        let obs = Var::from_tensor(&f32t((randn(&mut rng, &[b, obs_dim]) * 2.0).unwrap())).unwrap();
+        let state = Var::from_tensor(&f32t(
+            (randn(&mut rng, &[b, net.state_dim()]) * 0.8).unwrap(),
+        ))
+        .unwrap();
+        let mix = f32t(randn(&mut rng, &[b, 2 * act]));
+        let mix_s = f32t(randn(&mut rng, &[b, net.state_dim()]));
+        net.forward(obs.as_tensor(), None, true).unwrap(); // settle spectral-norm vectors
+        let mut run = |fused: bool| {
+            net.set_fused(fused);
+            let out = net
+                .forward(obs.as_tensor(), Some(state.as_tensor()), false)
+                .unwrap();
+            let s = out.state.unwrap();
+            let loss = ((&out.params * &mix).unwrap().sum_all().unwrap()
+                + (&s * &mix_s).unwrap().sum_all().unwrap()
+                + (&out.penalty * 3.0).unwrap())
+            .unwrap();
+            let grads = loss.backward().unwrap();
+            let mut gs = vec![];
+            let mut vars = smode::params::vars_with_prefix(&map, "");
+            vars.retain(|(n, _)| !smode::nets::layers::is_buffer(n));
+            vars.push(("obs".into(), obs.clone()));
+            vars.push(("state".into(), state.clone()));
+            for (n, v) in vars {
+                let g = grads.get(v.as_tensor()).cloned();
+                gs.push((n, g.unwrap_or_else(|| v.as_tensor().zeros_like().unwrap())));
+            }
+            (out.params, s, out.penalty, gs)
+        };
+        let (pf, sf, qf, gf) = run(true);
+        let (pp, sp, qp, gp) = run(false);
+        close(&pf, &pp, &format!("variant {vi} params"));
+        close(&sf, &sp, &format!("variant {vi} state"));
+        close(&qf, &qp, &format!("variant {vi} penalty"));
+        let mut nonzero = 0;
+        for ((n, a), (_, b)) in gf.iter().zip(&gp) {
+            close(a, b, &format!("variant {vi} grad {n}"));
+            nonzero += vals(b).iter().any(|v| *v != 0.0) as usize;
+        }
+        assert!(nonzero + 2 >= gp.len(), "variant {vi}: gradients missing");
+    }
 }

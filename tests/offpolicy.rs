@@ -8,7 +8,7 @@ use std::process::{Command, Output};
 
 use candle_core::{DType, Device, Tensor, Var};
 use rand::SeedableRng;
-use rand::rngs::StdRng;
+use rand_chacha::ChaCha12Rng;
 use smode::algos::dsac::{self, Dsac, DsacConfig};
 use smode::algos::offpolicy::tanh_gauss;
 use smode::algos::replay::Replay;
@@ -205,7 +205,7 @@ fn dsac_steps_the_actor_and_targets_every_second_update() {
         let x = i as f64 / 8.0;
         replay.push(&[x, -x, 0.5], &[], &[0.1, -0.2], x, &[x, x, 0.0], i == 7);
     }
-    let mut rng = StdRng::seed_from_u64(0);
+    let mut rng = ChaCha12Rng::seed_from_u64(0);
     let mut last = (
         snapshot(&agent.vars, "actor."),
         snapshot(&agent.vars, "critic."),

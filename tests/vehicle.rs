@@ -8,8 +8,8 @@ use std::path::PathBuf;
 use std::process::Command;
 
 use candle_core::{DType, Device, Tensor, Var};
-use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha12Rng;
 use smode::control::mpc::{Controller, Mpc, MpcConfig, evaluate_controller, evaluate_mpc};
 use smode::envs::vehicle::{RefPath, Vehicle, VehicleConfig, VehicleModel};
 use smode::envs::{Env, Model, make_env, make_model};
@@ -141,7 +141,7 @@ fn off_track_terminates_with_penalty() {
     assert!((vals(&ms.reward)[0] - st.reward).abs() < 1e-12);
     // 200 steps on the reference: truncated, not terminated.
     let mut env = Vehicle::new(cfg);
-    let mut rng = StdRng::seed_from_u64(0);
+    let mut rng = ChaCha12Rng::seed_from_u64(0);
     env.reset(&mut rng);
     env.set_state([0.0, 0.0, 0.0, 5.0, 0.0, 0.0, 0.0]);
     let mut last = None;
@@ -159,7 +159,7 @@ fn off_track_terminates_with_penalty() {
 /// f32 within 1e-3 relative (the f32 model rounds positions of up to ~200 m).
 #[test]
 fn env_and_model_agree_on_random_rollouts() {
-    let mut rng = StdRng::seed_from_u64(7);
+    let mut rng = ChaCha12Rng::seed_from_u64(7);
     for path in [RefPath::DoubleLaneChange, RefPath::Sine] {
         let cfg = VehicleConfig {
             path,
@@ -306,7 +306,7 @@ fn mpc_tracks_double_lane_change() {
     let mpc_ev = evaluate_mpc("vehicle-dlc", &ec, episodes, seed, &MpcConfig::default()).unwrap();
     let mpc_s = t0.elapsed().as_secs_f64();
     let mut env = make_env("vehicle-dlc", &ec).unwrap();
-    let mut rng = StdRng::seed_from_u64(smode::params::sub_seed(
+    let mut rng = ChaCha12Rng::seed_from_u64(smode::params::sub_seed(
         seed,
         smode::algos::trainer::SEED_EVAL_ENV,
     ));

@@ -36,13 +36,14 @@ use std::collections::HashMap;
 use candle_core::{D, DType, Device, Tensor, Var};
 use candle_nn::{Init, VarMap};
 use rand::SeedableRng;
-use rand::rngs::StdRng;
+use rand_chacha::ChaCha12Rng;
 use serde::{Deserialize, Serialize};
 
 use super::offpolicy::{
     ActorOptim, LoopConfig, OffPolicyAgent, TwinCritic, backward_detached, check_finite,
-    check_loop, check_lr, check_nonneg, check_positive, check_unit, normal_tensor, save_adam,
-    scalar, tanh_gauss, var_tensors,
+    check_loop, check_lr, check_nonneg, check_positive, check_unit, normal_tensor, restore_adam,
+    restore_vars, rng_extra, rng_from_extra, save_adam, scalar, tanh_gauss, u64_from_extra,
+    var_tensors,
 };
 use super::replay::Batch;
 use super::{hard_copy, soft_update};
@@ -287,7 +288,7 @@ pub struct Dsac {
     target_entropy: f64,
     act_dim: usize,
     iteration: u64,
-    rng: StdRng,
+    rng: ChaCha12Rng,
 }
 
 impl Dsac {
@@ -339,7 +340,7 @@ impl Dsac {
             target_entropy: cfg.target_entropy.unwrap_or(-(act_dim as f64)),
             act_dim,
             iteration: 0,
-            rng: StdRng::seed_from_u64(noise_seed),
+            rng: ChaCha12Rng::seed_from_u64(noise_seed),
         })
     }
 
@@ -451,5 +452,23 @@ impl OffPolicyAgent for Dsac {
             Tensor::new(&[self.iteration as f32], &Device::Cpu)?,
         );
         Ok(out)
+    }
+    fn extra_state(&self) -> serde_json::Value {
+        // σ̄ is kept in f64 here: the f32 tensor copy would not resume bit for bit.
+        rng_extra(
+            &self.rng,
+            serde_json::json!({ "iteration": self.iteration, "sigma_bar": self.sigma_bar }),
+        )
+    }
+    fn restore(&mut self, t: &HashMap<String, Tensor>, extra: &serde_json::Value) -> Result<()> {
+        restore_vars(&self.vars, t)?;
+        self.actor_opt.restore(t)?;
+        restore_adam("opt.critic.", &mut self.critic_opt, t)?;
+        restore_adam("opt.alpha.", &mut self.alpha_opt, t)?;
+        self.iteration = u64_from_extra(extra, "iteration")?;
+        self.sigma_bar = serde_json::from_value(extra["sigma_bar"].clone())
+            .map_err(|e| crate::Error::config(format!("resume state: dsac sigma_bar: {e}")))?;
+        self.rng = rng_from_extra(extra)?;
+        Ok(())
     }
 }

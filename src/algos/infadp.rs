@@ -353,6 +353,61 @@ impl Infadp {
     }
 }
 
+/// INFADP learns from a replay buffer of true states, so the shared loop trains it: it acts with
+/// the deterministic policy plus N(0, explore_std²), stores the true state beside each
+/// observation, and follows the learning-rate schedule over the run.
+impl super::offpolicy::OffPolicyAgent for Infadp {
+    fn actor(&self) -> &dyn Actor {
+        self.actor.as_ref()
+    }
+    fn metric_names(&self) -> &'static [&'static str] {
+        METRICS
+    }
+    fn update(&mut self, batch: &Batch) -> crate::Result<Vec<f64>> {
+        Ok(Infadp::update(self, batch)?.to_vec())
+    }
+    fn tensors(&self) -> candle_core::Result<HashMap<String, Tensor>> {
+        Infadp::tensors(self)
+    }
+    fn explore_std(&self) -> f64 {
+        self.cfg.explore_std
+    }
+    fn set_progress(&mut self, progress: f64) {
+        Infadp::set_progress(self, progress)
+    }
+    fn needs_true_state(&self) -> bool {
+        true
+    }
+    fn extra_state(&self) -> serde_json::Value {
+        serde_json::json!({ "iteration": self.iteration })
+    }
+    fn restore(
+        &mut self,
+        t: &HashMap<String, Tensor>,
+        extra: &serde_json::Value,
+    ) -> crate::Result<()> {
+        use super::offpolicy::{restore_adam, restore_vars, u64_from_extra};
+        restore_vars(&self.vars, t)?;
+        restore_adam("opt.actor.", &mut self.actor_opt, t)?;
+        restore_adam("opt.critic.", &mut self.critic_opt, t)?;
+        self.iteration = u64_from_extra(extra, "iteration")?;
+        Ok(())
+    }
+}
+
+impl InfadpConfig {
+    pub fn loop_config(&self) -> super::offpolicy::LoopConfig {
+        super::offpolicy::LoopConfig {
+            buffer_size: self.buffer_size,
+            batch_size: self.batch_size,
+            warmup_steps: self.warmup_steps,
+            // INFADP acts with its own (initially random) policy from the first step.
+            random_steps: 0,
+            env_steps_per_update: self.env_steps_per_update,
+        }
+    }
+}
+
 fn scalar(t: &Tensor) -> candle_core::Result<f64> {
     t.to_dtype(DType::F64)?.to_scalar::<f64>()
 }

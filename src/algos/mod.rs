@@ -1,8 +1,11 @@
 //! Training algorithms and the loops they share (collect → update → evaluate → checkpoint).
 //!
-//! * [`infadp`]: model-based (LQR), trained by [`trainer`].
-//! * [`dsac`] (DSAC-T), [`sac`], [`td3`]: model-free off-policy, trained by [`offpolicy`].
+//! * [`infadp`]: model-based (LQR, vehicle), [`dsac`] (DSAC-T), [`sac`], [`td3`]: model-free.
+//! * [`trainer`]: the one loop that trains them all (collect, update, evaluate, checkpoint,
+//!   resume), over the environments of [`collect`]; [`offpolicy`]: the building blocks the
+//!   algorithms share and the [`offpolicy::OffPolicyAgent`] interface the loop drives.
 
+pub mod collect;
 pub mod dsac;
 pub mod infadp;
 pub mod offpolicy;

@@ -17,26 +17,18 @@
 //! state starts from zero at the first policy step.
 
 use std::collections::HashMap;
-use std::path::Path;
 
 use candle_core::{D, DType, Device, Tensor};
 use candle_nn::{Init, VarBuilder, VarMap};
-use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha12Rng;
 use rand_distr::{Distribution, Normal, StandardNormal};
 
-use super::replay::{Batch, Replay};
-use super::trainer::{
-    Counters, Recorder, SEED_ENV, SEED_EXPLORE, SEED_REPLAY, SEED_TRAIN_NOISE, SEED_WEIGHTS,
-    TrainOutcome, fmt_short,
-};
-use crate::checkpoint::Header;
-use crate::envs::NoisyEnv;
+use super::replay::Batch;
+use super::trainer::SEED_WEIGHTS;
 use crate::nets::layers::{Activation, is_buffer};
 use crate::nets::{Actor, Head, NetsConfig};
 use crate::optim::Adam;
 use crate::params::{sub_seed, vars_with_prefix};
-use crate::progress::Progress;
 use crate::scenario::Scenario;
 use crate::{Error, Result};
 
@@ -148,7 +140,7 @@ pub fn backward_detached(
 }
 
 /// A [shape] f32 tensor of N(0, 1) draws from `rng` (candle's own generator cannot be seeded).
-pub fn normal_tensor(rng: &mut StdRng, shape: &[usize]) -> candle_core::Result<Tensor> {
+pub fn normal_tensor(rng: &mut ChaCha12Rng, shape: &[usize]) -> candle_core::Result<Tensor> {
     let n: usize = shape.iter().product();
     let v: Vec<f32> = (0..n)
         .map(|_| {
@@ -195,6 +187,13 @@ impl ActorOptim {
         }
         Ok(())
     }
+
+    pub fn restore(&mut self, saved: &HashMap<String, Tensor>) -> Result<()> {
+        for (prefix, opt) in &mut self.groups {
+            restore_adam(prefix, opt, saved)?;
+        }
+        Ok(())
+    }
 }
 
 /// Adam moments under `<prefix><param>.adam_m|v` and the step count under `<prefix>step`.
@@ -212,6 +211,59 @@ pub fn save_adam(
         Tensor::new(&[t as f32], &Device::Cpu)?,
     );
     Ok(())
+}
+
+/// Inverse of [`save_adam`].
+pub fn restore_adam(prefix: &str, opt: &mut Adam, saved: &HashMap<String, Tensor>) -> Result<()> {
+    let moments: HashMap<String, Tensor> = saved
+        .iter()
+        .filter_map(|(k, v)| k.strip_prefix(prefix).map(|k| (k.to_string(), v.clone())))
+        .collect();
+    let step = saved
+        .get(&format!("{prefix}step"))
+        .ok_or_else(|| Error::config(format!("resume state lacks {prefix}step")))?;
+    // Stored as f32: exact for step counts below 2^24 (16.7 million updates).
+    let t = scalar(&step.flatten_all()?.get(0)?)?.round() as u64;
+    opt.load_state(&moments, t)
+        .map_err(|e| Error::config(format!("resume state: {e}")))
+}
+
+/// Copy every variable of `vars` from `saved` (same names and shapes).
+pub fn restore_vars(vars: &VarMap, saved: &HashMap<String, Tensor>) -> Result<()> {
+    let data = vars.data().lock().expect("varmap lock");
+    for (name, var) in data.iter() {
+        let t = saved.get(name).ok_or_else(|| {
+            Error::config(format!(
+                "resume state lacks tensor {name}; the checkpoint was made by another network"
+            ))
+        })?;
+        if t.dims() != var.dims() {
+            return Err(Error::config(format!(
+                "resume state: tensor {name} has shape {:?} in the checkpoint but {:?} in the network",
+                t.dims(),
+                var.dims()
+            )));
+        }
+        var.set(&t.to_dtype(var.dtype())?)?;
+    }
+    Ok(())
+}
+
+/// The update-noise generator in an agent's extra state.
+pub fn rng_extra(rng: &ChaCha12Rng, extra: serde_json::Value) -> serde_json::Value {
+    let mut v = extra;
+    v["rng"] = crate::params::rng_to_json(rng);
+    v
+}
+
+pub fn rng_from_extra(extra: &serde_json::Value) -> Result<ChaCha12Rng> {
+    crate::params::rng_from_json(&extra["rng"], "update noise").map_err(Error::config)
+}
+
+pub fn u64_from_extra(extra: &serde_json::Value, key: &str) -> Result<u64> {
+    extra[key]
+        .as_u64()
+        .ok_or_else(|| Error::config(format!("resume state lacks {key}")))
 }
 
 /// Every variable of `vars` by name.
@@ -251,11 +303,32 @@ pub trait OffPolicyAgent {
     fn explore_std(&self) -> f64 {
         0.0
     }
+    /// Called before each update with the fraction of the run done (learning-rate schedules).
+    fn set_progress(&mut self, _progress: f64) {}
+    /// Whether the replay buffer must hold the true simulator state (model-based algorithms).
+    fn needs_true_state(&self) -> bool {
+        false
+    }
+    /// State that is not a tensor, exactly (update counters, f64 statistics, the generator of
+    /// the noise drawn inside updates), for resuming.
+    fn extra_state(&self) -> serde_json::Value;
+    /// Continue from a checkpoint: every tensor [`OffPolicyAgent::tensors`] wrote and the
+    /// [`OffPolicyAgent::extra_state`].
+    fn restore(
+        &mut self,
+        tensors: &HashMap<String, Tensor>,
+        extra: &serde_json::Value,
+    ) -> Result<()>;
 }
 
 /// The exploration action from one observation's actor output `params`.
 /// Gaussian: tanh(mean + std·ε); deterministic: clip(a + N(0, explore_std²), −1, 1).
-pub fn explore_action(head: Head, params: &[f64], explore_std: f64, rng: &mut StdRng) -> Vec<f64> {
+pub fn explore_action(
+    head: Head,
+    params: &[f64],
+    explore_std: f64,
+    rng: &mut ChaCha12Rng,
+) -> Vec<f64> {
     match head {
         Head::Gaussian => {
             let a = params.len() / 2;
@@ -361,6 +434,18 @@ pub fn make_agent(
     let seed = sub_seed(sc.seed, SEED_WEIGHTS);
     let noise_seed = sub_seed(sc.seed, SEED_UPDATE_NOISE);
     Ok(match algo {
+        "infadp" => {
+            let model = crate::envs::make_model(&sc.env, &sc.env_config)?.ok_or_else(|| {
+                Error::config(format!(
+                    "infadp needs a differentiable model; {} has none (use another --algo)",
+                    sc.env
+                ))
+            })?;
+            let a = super::infadp::Infadp::new(
+                &sc.infadp, &sc.net, &sc.nets, obs_dim, act_dim, model, seed,
+            )?;
+            (Box::new(a), sc.infadp.loop_config())
+        }
         "dsac" => {
             let a = super::dsac::Dsac::new(
                 &sc.dsac, &sc.net, &sc.nets, obs_dim, act_dim, seed, noise_seed,
@@ -381,137 +466,8 @@ pub fn make_agent(
         }
         other => {
             return Err(Error::config(format!(
-                "{other} is not an off-policy model-free algorithm"
+                "{other} is not a replay-buffer algorithm"
             )));
         }
     })
-}
-
-/// Train `algo` (dsac, sac or td3) on the scenario's task. `dir` is the run directory.
-pub fn train_offpolicy(sc: &Scenario, algo: &str, dir: &Path, quiet: bool) -> Result<TrainOutcome> {
-    let env = crate::envs::make_env(&sc.env, &sc.env_config)?;
-    let (obs_dim, act_dim) = (env.obs_dim(), env.act_dim());
-    let mut env = NoisyEnv::new(env, sc.noise.clone(), sub_seed(sc.seed, SEED_TRAIN_NOISE));
-    let mut eval_env = NoisyEnv::new(
-        crate::envs::make_env(&sc.env, &sc.env_config)?,
-        sc.noise.clone(),
-        0,
-    );
-    let (mut agent, lc) = make_agent(sc, algo, obs_dim, act_dim)?;
-    let names = agent.metric_names();
-    // Model-free: the true simulator state is not stored (state_dim 0).
-    let mut replay = Replay::new(lc.buffer_size, obs_dim, act_dim, 0);
-    let mut env_rng = StdRng::seed_from_u64(sub_seed(sc.seed, SEED_ENV));
-    let mut explore_rng = StdRng::seed_from_u64(sub_seed(sc.seed, SEED_EXPLORE));
-    let mut replay_rng = StdRng::seed_from_u64(sub_seed(sc.seed, SEED_REPLAY));
-
-    let header = Header {
-        env: sc.env.clone(),
-        net: sc.net.clone(),
-        algo: algo.into(),
-        obs_dim,
-        act_dim,
-        step: 0,
-    };
-    let mut rec = Recorder::new(dir, names, header)?;
-    let mut progress = Progress::new(sc.steps, "train", quiet);
-
-    let mut obs = env.reset(&mut env_rng);
-    let mut policy_state: Option<Tensor> = None;
-    let (mut ep_ret, mut last_ret, mut episodes, mut updates) = (0.0, f64::NAN, 0u64, 0u64);
-    let mut last_metrics = vec![f64::NAN; names.len()];
-    let ckpt_dir = rec.checkpoint_dir().to_path_buf();
-    let interval = if sc.eval.interval == 0 {
-        sc.steps
-    } else {
-        sc.eval.interval
-    };
-    let diverged = |what: &str, v: f64, t: u64| {
-        Error::Diverged(format!(
-            "{what} became {v} at step {t}; the last good checkpoint is in {}",
-            ckpt_dir.display()
-        ))
-    };
-
-    for t in 1..=sc.steps {
-        let action: Vec<f64> = if t <= lc.random_steps {
-            (0..act_dim)
-                .map(|_| explore_rng.random_range(-1.0..=1.0))
-                .collect()
-        } else {
-            let actor = agent.actor();
-            let x = Tensor::from_vec(
-                obs.iter().map(|&v| v as f32).collect::<Vec<f32>>(),
-                (1, obs_dim),
-                &Device::Cpu,
-            )?;
-            let out = actor.forward(&x, policy_state.as_ref(), false)?;
-            policy_state = out.state.map(|s| s.detach());
-            let p = out
-                .params
-                .squeeze(0)?
-                .to_dtype(DType::F64)?
-                .to_vec1::<f64>()?;
-            explore_action(actor.head(), &p, agent.explore_std(), &mut explore_rng)
-        };
-        if let Some(v) = action.iter().find(|v| !v.is_finite()) {
-            return Err(diverged("the policy's action", *v, t));
-        }
-        let step = env.step(&action)?;
-        ep_ret += step.reward;
-        replay.push(&obs, &[], &action, step.reward, &step.obs, step.terminated);
-        obs = step.obs;
-        if step.terminated || step.truncated {
-            last_ret = ep_ret;
-            ep_ret = 0.0;
-            episodes += 1;
-            obs = env.reset(&mut env_rng);
-            policy_state = None;
-        }
-
-        if t > lc.warmup_steps && t % lc.env_steps_per_update == 0 {
-            let batch = replay.sample(lc.batch_size, &mut replay_rng)?;
-            let m = agent.update(&batch)?;
-            updates += 1;
-            for (i, v) in m.iter().enumerate() {
-                if v.is_nan() {
-                    continue;
-                }
-                if !v.is_finite() {
-                    return Err(diverged(names[i], *v, t));
-                }
-                last_metrics[i] = *v;
-            }
-        }
-
-        if t % interval == 0 || t == sc.steps {
-            let counters = Counters {
-                step: t,
-                updates,
-                episodes,
-                last_return: last_ret,
-            };
-            let tensors = agent.tensors()?;
-            rec.evaluate(
-                sc,
-                &counters,
-                &last_metrics,
-                agent.actor(),
-                &tensors,
-                &mut eval_env,
-            )?;
-        }
-        if t % 200 == 0 || t == sc.steps {
-            progress.set(
-                t,
-                &format!(
-                    "return {} eval {}",
-                    fmt_short(last_ret),
-                    fmt_short(rec.last_tar())
-                ),
-            );
-        }
-    }
-    progress.finish(&format!("eval TAR {}", fmt_short(rec.last_tar())));
-    Ok(rec.outcome(sc.steps))
 }

@@ -17,13 +17,13 @@ use std::collections::HashMap;
 use candle_core::{DType, Tensor, Var};
 use candle_nn::{Init, VarMap};
 use rand::SeedableRng;
-use rand::rngs::StdRng;
+use rand_chacha::ChaCha12Rng;
 use serde::{Deserialize, Serialize};
 
 use super::offpolicy::{
     ActorOptim, LoopConfig, OffPolicyAgent, TwinCritic, backward_detached, check_finite,
-    check_loop, check_lr, check_positive, check_unit, normal_tensor, save_adam, scalar, tanh_gauss,
-    var_tensors,
+    check_loop, check_lr, check_positive, check_unit, normal_tensor, restore_adam, restore_vars,
+    rng_extra, rng_from_extra, save_adam, scalar, tanh_gauss, var_tensors,
 };
 use super::replay::Batch;
 use super::{hard_copy, soft_update};
@@ -152,7 +152,7 @@ pub struct Sac {
     alpha_opt: Adam,
     target_entropy: f64,
     act_dim: usize,
-    rng: StdRng,
+    rng: ChaCha12Rng,
 }
 
 impl Sac {
@@ -192,7 +192,7 @@ impl Sac {
             alpha_opt,
             target_entropy: cfg.target_entropy.unwrap_or(-(act_dim as f64)),
             act_dim,
-            rng: StdRng::seed_from_u64(noise_seed),
+            rng: ChaCha12Rng::seed_from_u64(noise_seed),
         })
     }
 
@@ -259,5 +259,16 @@ impl OffPolicyAgent for Sac {
         save_adam("opt.critic.", &self.critic_opt, &mut out)?;
         save_adam("opt.alpha.", &self.alpha_opt, &mut out)?;
         Ok(out)
+    }
+    fn extra_state(&self) -> serde_json::Value {
+        rng_extra(&self.rng, serde_json::json!({}))
+    }
+    fn restore(&mut self, t: &HashMap<String, Tensor>, extra: &serde_json::Value) -> Result<()> {
+        restore_vars(&self.vars, t)?;
+        self.actor_opt.restore(t)?;
+        restore_adam("opt.critic.", &mut self.critic_opt, t)?;
+        restore_adam("opt.alpha.", &mut self.alpha_opt, t)?;
+        self.rng = rng_from_extra(extra)?;
+        Ok(())
     }
 }

@@ -20,12 +20,13 @@ use std::collections::HashMap;
 use candle_core::{DType, Tensor};
 use candle_nn::VarMap;
 use rand::SeedableRng;
-use rand::rngs::StdRng;
+use rand_chacha::ChaCha12Rng;
 use serde::{Deserialize, Serialize};
 
 use super::offpolicy::{
     ActorOptim, LoopConfig, OffPolicyAgent, TwinCritic, backward_detached, check_loop, check_lr,
-    check_nonneg, check_positive, check_unit, normal_tensor, save_adam, scalar, var_tensors,
+    check_nonneg, check_positive, check_unit, normal_tensor, restore_adam, restore_vars, rng_extra,
+    rng_from_extra, save_adam, scalar, u64_from_extra, var_tensors,
 };
 use super::replay::Batch;
 use super::sac::twin_mse;
@@ -152,7 +153,7 @@ pub struct Td3 {
     critic_opt: Adam,
     act_dim: usize,
     iteration: u64,
-    rng: StdRng,
+    rng: ChaCha12Rng,
 }
 
 impl Td3 {
@@ -188,7 +189,7 @@ impl Td3 {
             critic_opt,
             act_dim,
             iteration: 0,
-            rng: StdRng::seed_from_u64(noise_seed),
+            rng: ChaCha12Rng::seed_from_u64(noise_seed),
         })
     }
 
@@ -251,6 +252,20 @@ impl OffPolicyAgent for Td3 {
             Tensor::new(&[self.iteration as f32], &candle_core::Device::Cpu)?,
         );
         Ok(out)
+    }
+    fn extra_state(&self) -> serde_json::Value {
+        rng_extra(
+            &self.rng,
+            serde_json::json!({ "iteration": self.iteration }),
+        )
+    }
+    fn restore(&mut self, t: &HashMap<String, Tensor>, extra: &serde_json::Value) -> Result<()> {
+        restore_vars(&self.vars, t)?;
+        self.actor_opt.restore(t)?;
+        restore_adam("opt.critic.", &mut self.critic_opt, t)?;
+        self.iteration = u64_from_extra(extra, "iteration")?;
+        self.rng = rng_from_extra(extra)?;
+        Ok(())
     }
     fn explore_std(&self) -> f64 {
         self.cfg.explore_std

@@ -1,20 +1,35 @@
 //! The loop every algorithm shares: collect environment steps with exploration, store them,
 //! update every `env_steps_per_update` steps after warm-up, evaluate every `eval.interval` steps
 //! (with the run's observation noise), log `progress.csv`, keep the last and best checkpoints.
+//! The same loop trains every algorithm (INFADP, DSAC-T, SAC, TD3): what differs is the agent's
+//! [`OffPolicyAgent`](super::offpolicy::OffPolicyAgent) implementation.
+//!
+//! Resume: `last.safetensors` holds, beside every tensor of the agent (weights, optimiser
+//! moments), the loop's exact state as JSON in its metadata (key `resume`): step and update
+//! counters, every random generator's position, every environment's simulator snapshot,
+//! observation and running return, the best TAR so far. It is written after each evaluation
+//! and when SIGINT/SIGTERM stops the run. With `--save-buffer` the replay buffer goes to
+//! `checkpoints/replay-<step>.safetensors` first, so the pair is consistent whenever
+//! `last.safetensors` names it. A resumed run is then bit-identical to an uninterrupted one.
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
 
-use rand::SeedableRng;
-use rand::rngs::StdRng;
-use rand_distr::{Distribution, Normal};
+use candle_core::Tensor;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha12Rng;
+use serde_json::{Value, json};
 
-use super::infadp::{self, Infadp};
+use super::collect::{Envs, finite_or_null};
+use super::offpolicy::{explore_action, make_agent};
 use super::replay::Replay;
 use crate::checkpoint::{self, Header};
 use crate::envs::NoisyEnv;
-use crate::metrics::{Policy, evaluate};
-use crate::params::sub_seed;
+use crate::metrics::evaluate;
+use crate::params::{rng_from_json, rng_to_json, sub_seed};
 use crate::progress::Progress;
 use crate::rundir::{CHECKPOINT_DIR, PROGRESS_FILE, write_atomic};
 use crate::scenario::Scenario;
@@ -43,7 +58,7 @@ pub struct ProgressLog {
 }
 
 impl ProgressLog {
-    fn new(dir: &Path, metric_names: &[&str]) -> Self {
+    fn header(metric_names: &[&str]) -> String {
         let mut header = vec!["step", "wall_s", "updates", "episodes", "train_return"];
         header.extend_from_slice(metric_names);
         header.extend_from_slice(&[
@@ -52,10 +67,50 @@ impl ProgressLog {
             "eval_fluctuation",
             "eval_fluctuation_std",
         ]);
+        header.join(",")
+    }
+
+    fn new(dir: &Path, metric_names: &[&str]) -> Self {
         ProgressLog {
             path: dir.join(PROGRESS_FILE),
-            rows: vec![header.join(",")],
+            rows: vec![Self::header(metric_names)],
         }
+    }
+
+    /// The rows of an interrupted run up to `step`; later rows (evaluated after the checkpoint
+    /// the run resumes from) are dropped, so no step appears twice.
+    fn resume(dir: &Path, metric_names: &[&str], step: u64) -> Result<Self> {
+        let path = dir.join(PROGRESS_FILE);
+        let header = Self::header(metric_names);
+        let text = match std::fs::read_to_string(&path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
+            Err(source) => return Err(Error::Read { path, source }),
+        };
+        let mut lines = text.lines();
+        if let Some(first) = lines.next()
+            && first != header
+        {
+            return Err(Error::config(format!(
+                "{} has another header than this run writes; it belongs to another algorithm",
+                path.display()
+            )));
+        }
+        let mut rows = vec![header];
+        for line in lines {
+            let s: Option<u64> = line.split(',').next().and_then(|v| v.parse().ok());
+            match s {
+                Some(s) if s <= step => rows.push(line.to_string()),
+                Some(_) => {}
+                None => {
+                    return Err(Error::config(format!(
+                        "{} has a malformed row '{line}'",
+                        path.display()
+                    )));
+                }
+            }
+        }
+        Ok(ProgressLog { path, rows })
     }
     fn push(&mut self, fields: &[String]) -> Result<()> {
         self.rows.push(fields.join(","));
@@ -112,6 +167,46 @@ impl Recorder {
         })
     }
 
+    /// Continue an interrupted run: its rows up to `step`, its best TAR and its clock.
+    pub fn resume(
+        dir: &Path,
+        metric_names: &[&str],
+        header: Header,
+        step: u64,
+        best_tar: f64,
+        wall_s: f64,
+    ) -> Result<Self> {
+        let mut rec = Recorder::new(dir, metric_names, header)?;
+        rec.log = ProgressLog::resume(dir, metric_names, step)?;
+        rec.best_tar = best_tar;
+        rec.start = Instant::now()
+            .checked_sub(Duration::from_secs_f64(wall_s.max(0.0)))
+            .unwrap_or_else(Instant::now);
+        Ok(rec)
+    }
+
+    pub fn elapsed_s(&self) -> f64 {
+        self.start.elapsed().as_secs_f64()
+    }
+
+    pub fn best_tar(&self) -> f64 {
+        self.best_tar
+    }
+
+    /// Write `last.safetensors` at `step` with the loop's resume state in its metadata.
+    pub fn save_last(
+        &mut self,
+        step: u64,
+        tensors: &HashMap<String, Tensor>,
+        resume: &Value,
+    ) -> Result<PathBuf> {
+        self.header.step = step;
+        let path = self.ckpt_dir.join("last.safetensors");
+        let meta = HashMap::from([("resume".to_string(), resume.to_string())]);
+        checkpoint::save_with_meta(&path, &self.header, tensors, &meta)?;
+        Ok(path)
+    }
+
     pub fn checkpoint_dir(&self) -> &Path {
         &self.ckpt_dir
     }
@@ -120,7 +215,8 @@ impl Recorder {
         self.final_tar
     }
 
-    /// Evaluate `actor`, write the row and the checkpoints (`tensors` is every tensor of the run).
+    /// Evaluate `actor`, write the row and, on a new best TAR, `best.safetensors` (`tensors` is
+    /// every tensor of the run). `last.safetensors` is the loop's, see [`Recorder::save_last`].
     pub fn evaluate(
         &mut self,
         sc: &Scenario,
@@ -130,7 +226,7 @@ impl Recorder {
         tensors: &std::collections::HashMap<String, candle_core::Tensor>,
         eval_env: &mut NoisyEnv,
     ) -> Result<()> {
-        let mut rng = StdRng::seed_from_u64(sub_seed(sc.seed, SEED_EVAL_ENV));
+        let mut rng = ChaCha12Rng::seed_from_u64(sub_seed(sc.seed, SEED_EVAL_ENV));
         eval_env.reseed_noise(sub_seed(sc.seed, SEED_EVAL_NOISE));
         let ev = evaluate(actor, eval_env, sc.eval.episodes, &mut rng)?;
         if !ev.tar.is_finite() {
@@ -155,12 +251,10 @@ impl Recorder {
             fmt(ev.fluct),
             fmt(ev.fluct_std),
         ]);
+        // The row first: a crash before the checkpoints are written resumes from the previous
+        // checkpoint, which drops this row and evaluates again; never the other way round.
+        self.log.push(&row)?;
         self.header.step = c.step;
-        checkpoint::save(
-            &self.ckpt_dir.join("last.safetensors"),
-            &self.header,
-            tensors,
-        )?;
         if ev.tar > self.best_tar {
             self.best_tar = ev.tar;
             checkpoint::save(
@@ -169,7 +263,6 @@ impl Recorder {
                 tensors,
             )?;
         }
-        self.log.push(&row)?;
         self.final_tar = ev.tar;
         self.final_fluct = ev.fluct;
         Ok(())
@@ -186,145 +279,304 @@ impl Recorder {
     }
 }
 
-/// Train with the scenario's algorithm. `dir` is the run directory (config already written).
-pub fn train(sc: &Scenario, dir: &Path, quiet: bool) -> Result<TrainOutcome> {
-    match super::canonical_algo(sc.algo_name())? {
-        "infadp" => train_infadp(sc, dir, quiet),
-        algo @ ("dsac" | "sac" | "td3") => super::offpolicy::train_offpolicy(sc, algo, dir, quiet),
-        other => Err(Error::config(format!("algorithm {other} has no trainer"))),
-    }
+/// How a training run is driven (everything that is not the scenario).
+#[derive(Default, Clone)]
+pub struct TrainOptions {
+    pub quiet: bool,
+    /// Continue the run in `dir` from its `last.safetensors`.
+    pub resume: bool,
+    /// Also save the replay buffer with each checkpoint (and so resume bit for bit).
+    pub save_buffer: bool,
+    /// Set by a signal handler: finish the current step, checkpoint, return
+    /// [`Error::Interrupted`].
+    pub stop: Option<Arc<AtomicBool>>,
 }
 
-/// Train with INFADP on a model-based task. `dir` is the run directory.
-pub fn train_infadp(sc: &Scenario, dir: &Path, quiet: bool) -> Result<TrainOutcome> {
-    let cfg = &sc.infadp;
-    let env = crate::envs::make_env(&sc.env, &sc.env_config)?;
-    let (obs_dim, act_dim, state_dim) = (env.obs_dim(), env.act_dim(), env.state_dim());
-    let model = crate::envs::make_model(&sc.env, &sc.env_config)?.ok_or_else(|| {
-        Error::config(format!(
-            "infadp needs a differentiable model; {} has none (use another --algo)",
-            sc.env
-        ))
+/// Train with the scenario's algorithm. `dir` is the run directory (config already written).
+pub fn train(sc: &Scenario, dir: &Path, quiet: bool) -> Result<TrainOutcome> {
+    train_with(
+        sc,
+        dir,
+        &TrainOptions {
+            quiet,
+            ..TrainOptions::default()
+        },
+    )
+}
+
+/// The loop state read back from `last.safetensors` of an interrupted run.
+struct ResumePoint {
+    tensors: HashMap<String, Tensor>,
+    state: Value,
+    step: u64,
+}
+
+fn read_resume_point(dir: &Path, header: &Header) -> Result<ResumePoint> {
+    let path = dir.join(CHECKPOINT_DIR).join("last.safetensors");
+    if !path.is_file() {
+        return Err(Error::config(format!(
+            "{} is missing: the run stopped before its first checkpoint; start it again without --resume",
+            path.display()
+        )));
+    }
+    let loaded = checkpoint::load(&path)?;
+    checkpoint::check_header(
+        &path,
+        &loaded.meta,
+        &[
+            ("env", header.env.clone()),
+            ("net", header.net.clone()),
+            ("algo", header.algo.clone()),
+            ("obs_dim", header.obs_dim.to_string()),
+            ("act_dim", header.act_dim.to_string()),
+        ],
+    )?;
+    let text = loaded.meta.get("resume").ok_or_else(|| Error::Checkpoint {
+        path: path.clone(),
+        msg: "holds no resume state (written by an smode without resume); it can be evaluated but not continued".into(),
     })?;
-    let mut env = NoisyEnv::new(env, sc.noise.clone(), sub_seed(sc.seed, SEED_TRAIN_NOISE));
+    let state: Value = serde_json::from_str(text).map_err(|e| Error::Checkpoint {
+        path: path.clone(),
+        msg: format!("resume state is not valid JSON: {e}"),
+    })?;
+    let step = state["step"].as_u64().ok_or_else(|| Error::Checkpoint {
+        path: path.clone(),
+        msg: "resume state lacks its step".into(),
+    })?;
+    Ok(ResumePoint {
+        tensors: loaded.tensors,
+        state,
+        step,
+    })
+}
+
+fn replay_file(step: u64) -> String {
+    format!("replay-{step}.safetensors")
+}
+
+/// Train with the scenario's algorithm, as `opts` says.
+pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<TrainOutcome> {
+    let algo = super::canonical_algo(sc.algo_name())?;
+    let mut envs = Envs::new(sc)?;
+    let (obs_dim, act_dim) = (envs.obs_dim(), envs.act_dim());
     let mut eval_env = NoisyEnv::new(
         crate::envs::make_env(&sc.env, &sc.env_config)?,
         sc.noise.clone(),
         0,
     );
-    let mut agent = Infadp::new(
-        cfg,
-        &sc.net,
-        &sc.nets,
-        obs_dim,
-        act_dim,
-        model,
-        sub_seed(sc.seed, SEED_WEIGHTS),
-    )?;
-    let mut replay = Replay::new(cfg.buffer_size, obs_dim, act_dim, state_dim);
-    let mut env_rng = StdRng::seed_from_u64(sub_seed(sc.seed, SEED_ENV));
-    let mut explore_rng = StdRng::seed_from_u64(sub_seed(sc.seed, SEED_EXPLORE));
-    let mut replay_rng = StdRng::seed_from_u64(sub_seed(sc.seed, SEED_REPLAY));
-    let explore = Normal::new(0.0, cfg.explore_std.max(1e-300)).expect("std validated");
-
+    let (mut agent, lc) = make_agent(sc, algo, obs_dim, act_dim)?;
+    let names = agent.metric_names();
+    let head = agent.actor().head();
+    // Model-free algorithms do not store the true simulator state (state_dim 0).
+    let state_dim = if agent.needs_true_state() {
+        envs.state_dim()
+    } else {
+        0
+    };
+    let mut replay = Replay::new(lc.buffer_size, obs_dim, act_dim, state_dim);
+    let mut explore_rng = ChaCha12Rng::seed_from_u64(sub_seed(sc.seed, SEED_EXPLORE));
+    let mut replay_rng = ChaCha12Rng::seed_from_u64(sub_seed(sc.seed, SEED_REPLAY));
     let header = Header {
         env: sc.env.clone(),
         net: sc.net.clone(),
-        algo: "infadp".into(),
+        algo: algo.into(),
         obs_dim,
         act_dim,
         step: 0,
     };
-    let mut rec = Recorder::new(dir, infadp::METRICS, header)?;
-    let mut progress = Progress::new(sc.steps, "train", quiet);
-    let mut obs = env.reset(&mut env_rng);
-    let mut policy_state: Option<candle_core::Tensor> = None;
-    let (mut ep_ret, mut last_ret, mut episodes, mut updates) = (0.0, f64::NAN, 0u64, 0u64);
-    let mut last_metrics = [f64::NAN; 3];
+
+    let (mut t, mut updates) = (0u64, 0u64);
+    let mut last_metrics = vec![f64::NAN; names.len()];
+    // Updates wait until the buffer holds this many transitions (more after a resume without
+    // the saved buffer: it refills first, like a fresh warm-up).
+    let mut min_replay = 1usize;
+    let mut rec = if opts.resume {
+        let r = read_resume_point(dir, &header)?;
+        let s = &r.state;
+        agent.restore(&r.tensors, &s["agent"])?;
+        envs.restore(&s["envs"], &r.tensors)?;
+        let rng = |k: &str| rng_from_json(&s[k], k).map_err(Error::config);
+        explore_rng = rng("explore_rng")?;
+        replay_rng = rng("replay_rng")?;
+        t = r.step;
+        updates = s["updates"].as_u64().unwrap_or(0);
+        for (m, v) in last_metrics
+            .iter_mut()
+            .zip(s["last_metrics"].as_array().into_iter().flatten())
+        {
+            *m = v.as_f64().unwrap_or(f64::NAN);
+        }
+        match s["replay"].as_object() {
+            Some(o) => {
+                let file = dir.join(CHECKPOINT_DIR).join(replay_file(t));
+                let saved = checkpoint::load(&file)?;
+                let get = |k: &str| o.get(k).and_then(Value::as_u64).unwrap_or(0) as usize;
+                replay
+                    .restore(&saved.tensors, get("len"), get("next"))
+                    .map_err(|msg| Error::Checkpoint { path: file, msg })?;
+            }
+            None => {
+                min_replay = lc
+                    .batch_size
+                    .max(lc.warmup_steps as usize)
+                    .min(lc.buffer_size);
+                if !opts.quiet {
+                    eprintln!(
+                        "smode: the replay buffer was not saved (--save-buffer); it refills with {min_replay} transitions before updates resume"
+                    );
+                }
+            }
+        }
+        if t >= sc.steps {
+            return Err(Error::config(format!(
+                "the run already reached step {t} of {}; pass a larger --steps to train further",
+                sc.steps
+            )));
+        }
+        let best = s["best_tar"].as_f64().unwrap_or(f64::NEG_INFINITY);
+        let wall = s["wall_s"].as_f64().unwrap_or(0.0);
+        Recorder::resume(dir, names, header, t, best, wall)?
+    } else {
+        if !opts.save_buffer && !opts.quiet && sc.steps > 100_000 {
+            eprintln!(
+                "smode: checkpoints leave out the replay buffer ({:.0} MB at capacity); --save-buffer keeps it so a resumed run is bit-identical",
+                replay.bytes_at_capacity() as f64 / 1e6
+            );
+        }
+        Recorder::new(dir, names, header)?
+    };
+
+    let ckpt_dir = rec.checkpoint_dir().to_path_buf();
+    let diverged = |what: &str, v: f64, t: u64| {
+        Error::Diverged(format!(
+            "{what} became {v} at step {t}; the last good checkpoint is in {}",
+            ckpt_dir.display()
+        ))
+    };
     let interval = if sc.eval.interval == 0 {
         sc.steps
     } else {
         sc.eval.interval
     };
+    let n_envs = envs.len() as u64;
+    let mut progress = Progress::new(sc.steps, "train", opts.quiet);
+    progress.start_at(t, updates);
 
-    for t in 1..=sc.steps {
-        // Act: the current deterministic policy plus Gaussian noise, carrying the recurrent state.
-        let true_state = env.inner.true_state();
-        let mut action = {
-            let mut p = Policy::new(agent.actor.as_ref());
-            if let Some(s) = policy_state.take() {
-                p.set_state(s);
-            }
-            let a = p.act(&obs)?;
-            policy_state = p.take_state();
-            a
+    while t < sc.steps {
+        // The last iteration steps only as many environments as the budget has left.
+        let k = n_envs.min(sc.steps - t) as usize;
+        let actions: Vec<Vec<f64>> = if t < lc.random_steps {
+            (0..envs.len())
+                .map(|_| {
+                    (0..act_dim)
+                        .map(|_| explore_rng.random_range(-1.0..=1.0))
+                        .collect()
+                })
+                .collect()
+        } else {
+            let params = envs.policy_params(agent.actor())?;
+            params
+                .iter()
+                .map(|p| explore_action(head, p, agent.explore_std(), &mut explore_rng))
+                .collect()
         };
-        if cfg.explore_std > 0.0 {
-            action
-                .iter_mut()
-                .for_each(|a| *a = (*a + explore.sample(&mut explore_rng)).clamp(-1.0, 1.0));
+        if let Some(v) = actions.iter().flatten().find(|v| !v.is_finite()) {
+            return Err(diverged("the policy's action", *v, t + 1));
         }
-        let step = env.step(&action)?;
-        ep_ret += step.reward;
-        replay.push(
-            &obs,
-            &true_state,
-            &action,
-            step.reward,
-            &step.obs,
-            step.terminated,
-        );
-        obs = step.obs;
-        if step.terminated || step.truncated {
-            last_ret = ep_ret;
-            ep_ret = 0.0;
-            episodes += 1;
-            obs = env.reset(&mut env_rng);
-            policy_state = None;
+        for tr in envs.step(&actions, k, state_dim > 0)? {
+            replay.push(
+                &tr.obs,
+                &tr.true_state,
+                &tr.action,
+                tr.reward,
+                &tr.next_obs,
+                tr.terminated,
+            );
         }
+        let t0 = t;
+        t += k as u64;
 
-        if t > cfg.warmup_steps && t % cfg.env_steps_per_update == 0 {
-            let batch = replay.sample(cfg.batch_size, &mut replay_rng)?;
-            agent.set_progress(t as f64 / sc.steps as f64);
+        for s in t0 + 1..=t {
+            if s <= lc.warmup_steps || s % lc.env_steps_per_update != 0 || replay.len() < min_replay
+            {
+                continue;
+            }
+            agent.set_progress(s as f64 / sc.steps as f64);
+            let batch = replay.sample(lc.batch_size, &mut replay_rng)?;
             let m = agent.update(&batch)?;
             updates += 1;
             for (i, v) in m.iter().enumerate() {
-                if !v.is_nan() {
-                    if !v.is_finite() {
-                        return Err(Error::Diverged(format!(
-                            "{} became {v} at step {t}; the last good checkpoint is in {}",
-                            infadp::METRICS[i],
-                            rec.checkpoint_dir().display()
-                        )));
-                    }
-                    last_metrics[i] = *v;
+                if v.is_nan() {
+                    continue;
                 }
+                if !v.is_finite() {
+                    return Err(diverged(names[i], *v, s));
+                }
+                last_metrics[i] = *v;
             }
         }
 
-        if t % interval == 0 || t == sc.steps {
+        let eval_due = t0 / interval != t / interval || t == sc.steps;
+        let stop = opts.stop.as_ref().is_some_and(|f| f.load(Ordering::SeqCst));
+        if eval_due {
             let counters = Counters {
                 step: t,
                 updates,
-                episodes,
-                last_return: last_ret,
+                episodes: envs.episodes,
+                last_return: envs.last_return,
             };
             let tensors = agent.tensors()?;
             rec.evaluate(
                 sc,
                 &counters,
                 &last_metrics,
-                agent.actor.as_ref(),
+                agent.actor(),
                 &tensors,
                 &mut eval_env,
             )?;
         }
-        if t % 200 == 0 || t == sc.steps {
+        if eval_due || stop {
+            let mut tensors = agent.tensors()?;
+            let envs_state = envs.save(&mut tensors);
+            let replay_state = if opts.save_buffer {
+                let (rt, len, next) = replay.to_tensors()?;
+                let mut h = rec.header.clone();
+                h.step = t;
+                checkpoint::save(&ckpt_dir.join(replay_file(t)), &h, &rt)?;
+                json!({ "len": len, "next": next })
+            } else {
+                Value::Null
+            };
+            let state = json!({
+                "version": 1,
+                "step": t,
+                "updates": updates,
+                "wall_s": rec.elapsed_s(),
+                "best_tar": finite_or_null(rec.best_tar()),
+                "last_metrics": last_metrics.iter().map(|v| finite_or_null(*v)).collect::<Vec<_>>(),
+                "explore_rng": rng_to_json(&explore_rng),
+                "replay_rng": rng_to_json(&replay_rng),
+                "agent": agent.extra_state(),
+                "envs": envs_state,
+                "replay": replay_state,
+            });
+            let path = rec.save_last(t, &tensors, &state)?;
+            remove_stale_replays(&ckpt_dir, opts.save_buffer.then_some(t));
+            if stop {
+                return Err(Error::Interrupted {
+                    step: t,
+                    checkpoint: path,
+                    run: dir.to_path_buf(),
+                });
+            }
+        }
+        if t0 / 200 != t / 200 || t == sc.steps {
             progress.set(
                 t,
+                Some(updates),
                 &format!(
                     "return {} eval {}",
-                    fmt_short(last_ret),
+                    fmt_short(envs.last_return),
                     fmt_short(rec.last_tar())
                 ),
             );
@@ -332,6 +584,24 @@ pub fn train_infadp(sc: &Scenario, dir: &Path, quiet: bool) -> Result<TrainOutco
     }
     progress.finish(&format!("eval TAR {}", fmt_short(rec.last_tar())));
     Ok(rec.outcome(sc.steps))
+}
+
+/// Delete replay files other than the one `last.safetensors` names (best effort: a leftover
+/// file is only disk space).
+fn remove_stale_replays(ckpt_dir: &Path, keep: Option<u64>) {
+    let keep = keep.map(replay_file);
+    let Ok(entries) = std::fs::read_dir(ckpt_dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.starts_with("replay-")
+            && name.ends_with(".safetensors")
+            && Some(&name) != keep.as_ref()
+        {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
 }
 
 pub fn fmt_short(x: f64) -> String {

@@ -23,6 +23,7 @@ pub fn run(cli: &Cli, a: &AblateArgs) -> Result<()> {
     let mut cfg: AblationConfig =
         serde_yaml_ng::from_str(&text).map_err(|e| anyhow::anyhow!("{origin}: {e}"))?;
     cfg.env = env.to_string();
+    let from_file = cfg.clone();
     if let Some(s) = a.seeds {
         cfg.seeds = s;
     }
@@ -35,8 +36,27 @@ pub fn run(cli: &Cli, a: &AblateArgs) -> Result<()> {
     if let Some(e) = a.eval_episodes {
         cfg.eval_episodes = e;
     }
-    cfg.validate()
-        .map_err(|e| anyhow::anyhow!("{origin}: {e}"))?;
+    let check = |c: &AblationConfig| -> std::result::Result<(), String> {
+        c.validate()?;
+        // Evaluation results are preallocated per episode: an absurd count would abort on OOM
+        // after every run of the grid had trained.
+        if c.eval_episodes > 1_000_000 {
+            return Err(format!(
+                "eval_episodes must be between 1 and 1000000 (got {})",
+                c.eval_episodes
+            ));
+        }
+        Ok(())
+    };
+    if let Err(e) = check(&cfg) {
+        // Blame the grid file only where it alone is wrong in this way; otherwise a flag is.
+        let blame = if check(&from_file).err().as_ref() == Some(&e) {
+            origin.as_str()
+        } else {
+            "command line"
+        };
+        bail!("{blame}: {e}");
+    }
     let jobs_n = a.jobs.unwrap_or_else(|| {
         std::thread::available_parallelism()
             .map(|n| n.get())
@@ -46,7 +66,13 @@ pub fn run(cli: &Cli, a: &AblateArgs) -> Result<()> {
         bail!("--jobs must be between 1 and 1024 (got {jobs_n})");
     }
     let out = cli.runs_dir().join(format!("ablation-{env}-{}", a.what));
-    let jobs = ablation::plan(&cfg, what, &out)?;
+    // Every run's scenario is the LQR one with the grid's `set:` values applied, resolved as
+    // overrides (whose origin reads "command line"): name the grid file instead.
+    let jobs = ablation::plan(&cfg, what, &out).map_err(|e| {
+        let e = e.to_string();
+        let e = e.strip_prefix("command line: ").unwrap_or(&e).to_string();
+        anyhow::anyhow!("{origin}: set: {e}")
+    })?;
     std::fs::create_dir_all(&out)
         .with_context(|| format!("cannot create {}; pass a writable --out", out.display()))?;
     write_atomic(
@@ -64,7 +90,7 @@ pub fn run(cli: &Cli, a: &AblateArgs) -> Result<()> {
         progress
             .lock()
             .expect("lock")
-            .set(done as u64, &format!("{done}/{total} runs"));
+            .set(done as u64, None, &format!("{done}/{total} runs"));
     })?;
     let cells = ablation::summarise(&results);
     write_atomic(

@@ -1,9 +1,9 @@
 use anyhow::{Context, Result};
 use rand::SeedableRng;
-use rand::rngs::StdRng;
+use rand_chacha::ChaCha12Rng;
 
 use smode::checkpoint::load_run;
-use smode::envs::{NoiseKind, NoiseSpec, NoisyEnv};
+use smode::envs::{LevelArg, NoiseKind, NoiseSpec, NoisyEnv};
 use smode::metrics::evaluate;
 use smode::params::sub_seed;
 use smode::rundir::{newest_run, write_atomic};
@@ -20,19 +20,26 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
     if let Some(c) = &a.controller {
         return controller(cli, a, c);
     }
-    let dir = match &a.run {
-        Some(d) => d.clone(),
-        None => {
-            let d = newest_run(&cli.runs_dir())?;
-            eprintln!(
-                "smode: evaluating the newest run under {}: {}",
-                cli.runs_dir().display(),
-                d.display()
-            );
-            d
-        }
+    let (dir, newest) = match &a.run {
+        Some(d) => (d.clone(), false),
+        None => (newest_run(&cli.runs_dir())?, true),
     };
-    let run = load_run(&dir, &a.checkpoint)?;
+    // The note comes after a successful load: a failure stays one line, and says which run.
+    let run = match load_run(&dir, &a.checkpoint) {
+        Ok(r) => r,
+        Err(e) if newest => {
+            return Err(anyhow::Error::new(e)
+                .context(format!("the newest run under {}", cli.runs_dir().display())));
+        }
+        Err(e) => return Err(e.into()),
+    };
+    if newest {
+        eprintln!(
+            "smode: evaluating the newest run under {}: {}",
+            cli.runs_dir().display(),
+            dir.display()
+        );
+    }
     let mut noise = run.scenario.noise.clone();
     if let Some(k) = &a.noise_kind {
         noise.kind = match k.as_str() {
@@ -41,8 +48,10 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
             other => anyhow::bail!("unknown noise kind '{other}'; valid: gaussian, uniform"),
         };
     }
-    if let Some(l) = a.noise {
-        noise.level = l;
+    if let Some(l) = &a.noise {
+        noise
+            .set_level(l, &run.scenario.env)
+            .map_err(anyhow::Error::msg)?;
     }
     noise.validate().map_err(anyhow::Error::msg)?;
     let seed = cli.seed.unwrap_or(run.scenario.seed);
@@ -53,7 +62,7 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
         NoiseSpec { ..noise.clone() },
         sub_seed(seed, smode::algos::trainer::SEED_EVAL_NOISE),
     );
-    let mut rng = StdRng::seed_from_u64(sub_seed(seed, smode::algos::trainer::SEED_EVAL_ENV));
+    let mut rng = ChaCha12Rng::seed_from_u64(sub_seed(seed, smode::algos::trainer::SEED_EVAL_ENV));
     let ev = evaluate(run.actor.as_ref(), &mut env, a.episodes, &mut rng)?;
 
     let out_dir = dir
@@ -100,7 +109,10 @@ fn controller(cli: &Cli, a: &EvalArgs, name: &str) -> Result<()> {
         anyhow::bail!("--controller mpc needs --env <task>, e.g. --env vehicle-dlc");
     };
     let env = smode::envs::canonical_env(env)?;
-    if a.noise.is_some_and(|n| n != 0.0) {
+    if a.noise
+        .as_deref()
+        .is_some_and(|n| LevelArg::parse(n) != Ok(LevelArg::Value(0.0)))
+    {
         anyhow::bail!("the MPC baseline observes the true state (as in the paper); drop --noise");
     }
     let sc = smode::scenario::Scenario::load(None, &[("env".into(), format!("'{env}'"))])?;

@@ -22,6 +22,24 @@ pub fn run(cli: &Cli, a: &FluctuationArgs) -> Result<()> {
             a.cutoff
         );
     }
+    // The figure is written last, after every run's traces: a bad path must fail before those.
+    if let Some(f) = &a.figure {
+        if f.is_dir() {
+            bail!(
+                "--figure {} is a directory; give a .png file path",
+                f.display()
+            );
+        }
+        if let Some(parent) = f.parent().filter(|p| !p.as_os_str().is_empty()) {
+            if !parent.is_dir() {
+                bail!(
+                    "--figure {}: directory {} does not exist",
+                    f.display(),
+                    parent.display()
+                );
+            }
+        }
+    }
     // Load everything first: a bad run directory fails before anything is written.
     let runs = a
         .run
@@ -41,8 +59,8 @@ pub fn run(cli: &Cli, a: &FluctuationArgs) -> Result<()> {
                 other => bail!("unknown noise kind '{other}'; valid: gaussian, uniform"),
             };
         }
-        if let Some(l) = a.noise {
-            noise.level = l;
+        if let Some(l) = &a.noise {
+            noise.set_level(l, &sc.env).map_err(anyhow::Error::msg)?;
         }
         noise.validate().map_err(anyhow::Error::msg)?;
         let env = smode::envs::make_env(&sc.env, &sc.env_config)?;

@@ -1,7 +1,13 @@
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use anyhow::{Context, Result, bail};
 
-use smode::algos::trainer;
-use smode::rundir::{CONFIG_FILE, create_run_dir, now_secs, utc_stamp, write_atomic};
+use smode::algos::trainer::{self, TrainOptions};
+use smode::rundir::{
+    CHECKPOINT_DIR, CONFIG_FILE, create_run_dir, now_secs, utc_stamp, write_atomic,
+};
 use smode::scenario::Scenario;
 
 use crate::cli::{Cli, TrainArgs};
@@ -23,14 +29,24 @@ pub fn run(cli: &Cli, a: &TrainArgs) -> Result<()> {
     flag("net", a.net.clone());
     flag("algo", a.algo.clone());
     flag("steps", a.steps.map(|s| s.to_string()));
-    flag("noise.level", a.noise.map(yaml_f64));
+    // Quoted: the scenario resolves a level name against the final task and checks numbers there.
+    flag(
+        "noise.level",
+        a.noise
+            .as_ref()
+            .map(|v| format!("'{}'", v.replace('\'', "''"))),
+    );
     flag("noise.kind", a.noise_kind.clone());
     flag("seed", cli.seed.map(|s| s.to_string()));
+    flag("num_envs", a.num_envs.map(|n| n.to_string()));
     // Flag values are strings for the YAML parser; quote names so `--env 1` stays a string.
     for (k, v) in overrides.iter_mut() {
         if matches!(k.as_str(), "env" | "net" | "algo" | "noise.kind") {
             *v = format!("'{}'", v.replace('\'', "''"));
         }
+    }
+    if let Some(dir) = &a.resume {
+        return resume(cli, a, dir, &overrides);
     }
     let sc = Scenario::load(a.scenario.as_deref(), &overrides)?;
     let algo = smode::algos::canonical_algo(sc.algo_name())?;
@@ -66,7 +82,127 @@ pub fn run(cli: &Cli, a: &TrainArgs) -> Result<()> {
             dir.display()
         );
     }
-    let outcome = trainer::train(&sc, &dir, cli.quiet)
+    run_training(cli, a, &sc, &dir, false)
+}
+
+/// `--resume DIR`: the run's own config.yaml, with only the step budget allowed to change.
+fn resume(cli: &Cli, a: &TrainArgs, dir: &Path, overrides: &[(String, String)]) -> Result<()> {
+    if a.scenario.is_some() {
+        bail!("--resume continues with the run's own config.yaml; drop --scenario");
+    }
+    if a.name.is_some() {
+        bail!("--resume continues the run in its own directory; drop --name");
+    }
+    let cfg = dir.join(CONFIG_FILE);
+    if !cfg.is_file() {
+        bail!(
+            "--resume {}: no {CONFIG_FILE} there; pass the directory of a run made by smode train",
+            dir.display()
+        );
+    }
+    let original = Scenario::load(Some(&cfg), &[])?;
+    let wanted = Scenario::load(Some(&cfg), overrides)?;
+    if let Some((key, was, now)) = first_difference(&original, &wanted) {
+        bail!(
+            "--resume: {key} would change from {was} to {now}; only --steps may change when resuming"
+        );
+    }
+    let last = dir.join(CHECKPOINT_DIR).join("last.safetensors");
+    if !last.is_file() {
+        bail!(
+            "--resume: {} is missing: the run stopped before its first checkpoint; start it again without --resume",
+            last.display()
+        );
+    }
+    let meta = smode::checkpoint::verify(&last)?;
+    let at: u64 = meta.get("step").and_then(|s| s.parse().ok()).unwrap_or(0);
+    if at >= wanted.steps {
+        bail!(
+            "--resume: the run already reached step {at} of {}; pass a larger --steps to train further",
+            wanted.steps
+        );
+    }
+    if wanted.steps != original.steps {
+        write_atomic(&cfg, wanted.to_yaml().as_bytes())?;
+    }
+    if !cli.quiet {
+        eprintln!(
+            "smode: resuming {} on {} up to step {} in {}",
+            wanted.net,
+            wanted.env,
+            wanted.steps,
+            dir.display()
+        );
+    }
+    run_training(cli, a, &wanted, dir, true)
+}
+
+/// The first setting (as a dotted key) in which two scenarios differ, other than `steps`.
+fn first_difference(a: &Scenario, b: &Scenario) -> Option<(String, String, String)> {
+    fn flatten(prefix: &str, v: &serde_yaml_ng::Value, out: &mut Vec<(String, String)>) {
+        match v {
+            serde_yaml_ng::Value::Mapping(m) => {
+                for (k, v) in m {
+                    let k = k.as_str().unwrap_or_default();
+                    let key = if prefix.is_empty() {
+                        k.to_string()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    flatten(&key, v, out);
+                }
+            }
+            other => out.push((
+                prefix.to_string(),
+                serde_yaml_ng::to_string(other)
+                    .unwrap_or_default()
+                    .trim()
+                    .to_string(),
+            )),
+        }
+    }
+    let parse = |s: &Scenario| {
+        let mut out = Vec::new();
+        let v: serde_yaml_ng::Value = serde_yaml_ng::from_str(&s.to_yaml()).unwrap_or_default();
+        flatten("", &v, &mut out);
+        out
+    };
+    let (fa, fb) = (parse(a), parse(b));
+    for ((ka, va), (kb, vb)) in fa.iter().zip(&fb) {
+        if ka != kb {
+            return Some((ka.clone(), va.clone(), format!("(missing; {kb} = {vb})")));
+        }
+        if ka != "steps" && va != vb {
+            return Some((ka.clone(), va.clone(), vb.clone()));
+        }
+    }
+    None
+}
+
+fn run_training(cli: &Cli, a: &TrainArgs, sc: &Scenario, dir: &Path, resume: bool) -> Result<()> {
+    // First Ctrl-C / SIGTERM: finish the step, checkpoint, exit 130. A second one quits at once
+    // (every file is written atomically, so that loses only the steps since the checkpoint).
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    let quiet = cli.quiet;
+    ctrlc::set_handler(move || {
+        if flag.swap(true, Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+        if !quiet {
+            eprintln!(
+                "\nsmode: stopping after this step to write a checkpoint (again to quit at once)"
+            );
+        }
+    })
+    .context("cannot install the SIGINT/SIGTERM handler")?;
+    let opts = TrainOptions {
+        quiet: cli.quiet,
+        resume,
+        save_buffer: a.save_buffer,
+        stop: Some(stop),
+    };
+    let outcome = trainer::train_with(sc, dir, &opts)
         .with_context(|| format!("training run {}", dir.display()))?;
     println!(
         "run {}  steps {}  eval TAR {:.3}  fluctuation {:.5}  best TAR {:.3}  wall {:.1}s",
@@ -78,19 +214,4 @@ pub fn run(cli: &Cli, a: &TrainArgs) -> Result<()> {
         outcome.wall_s
     );
     Ok(())
-}
-
-/// A float as YAML reads it (`NaN` would be a string; YAML spells it `.nan`).
-fn yaml_f64(x: f64) -> String {
-    if x.is_nan() {
-        ".nan".into()
-    } else if x.is_infinite() {
-        if x > 0.0 {
-            ".inf".into()
-        } else {
-            "-.inf".into()
-        }
-    } else {
-        x.to_string()
-    }
 }

@@ -31,7 +31,7 @@
 
 use candle_core::{DType, Device, IndexOp, Tensor, Var};
 use rand::SeedableRng;
-use rand::rngs::StdRng;
+use rand_chacha::ChaCha12Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::envs::{Env, Model};
@@ -324,7 +324,7 @@ pub fn evaluate_controller(
     env: &mut dyn Env,
     ctrl: &mut dyn Controller,
     n: usize,
-    rng: &mut StdRng,
+    rng: &mut ChaCha12Rng,
 ) -> Result<Evaluation> {
     crate::metrics::run_episodes(env, n, rng, &mut |obs, true_state, start| {
         if start {
@@ -351,7 +351,7 @@ pub fn evaluate_mpc(
         ))
     })?;
     let mut mpc = Mpc::new(model.as_ref(), cfg.clone())?;
-    let mut rng = StdRng::seed_from_u64(crate::params::sub_seed(
+    let mut rng = ChaCha12Rng::seed_from_u64(crate::params::sub_seed(
         seed,
         crate::algos::trainer::SEED_EVAL_ENV,
     ));

@@ -6,12 +6,21 @@
 //! Leaving |p| ≤ 20, |v| ≤ 20 ends the episode and that step's reward is −100. 200 steps.
 
 use candle_core::Tensor;
-use rand::rngs::StdRng;
+use rand_chacha::ChaCha12Rng;
 use rand_distr::{Distribution, Uniform};
 
 use super::{Env, Model, ModelStep, Step};
 use crate::scenario::EnvConfig;
 use crate::{Error, Result};
+
+/// Default observation-noise levels `[level1, level2]` (`--noise level1|level2`). The paper's
+/// LQR ablation (§4.4, Fig. 3) sweeps uniform noise of half-width 0 … 0.6 and reports its
+/// result at 0.6. A random-action scale (as for the MuJoCo tasks) means nothing here: the
+/// double integrator leaves the ±20 box within an episode. So the levels are picked to have the
+/// standard deviation of two points of that sweep: U[−0.6, 0.6] has std 0.6/√3 ≈ 0.35 (level2
+/// 0.3, the paper's strongest ablation noise), U[−0.2, 0.2] has std ≈ 0.12 (level1 0.1),
+/// against a state that starts in [−1, 1]².
+pub const NOISE_LEVELS: [f64; 2] = [0.1, 0.3];
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct LqrConfig {
@@ -105,7 +114,7 @@ impl Env for Lqr {
         self.cfg.max_steps
     }
 
-    fn reset(&mut self, rng: &mut StdRng) -> Vec<f64> {
+    fn reset(&mut self, rng: &mut ChaCha12Rng) -> Vec<f64> {
         for i in 0..2 {
             let (lo, hi) = (self.cfg.init_low[i], self.cfg.init_high[i]);
             self.x[i] = if lo == hi {
@@ -145,6 +154,17 @@ impl Env for Lqr {
 
     fn true_state(&self) -> Vec<f64> {
         self.x.to_vec()
+    }
+    fn snapshot(&self) -> Vec<f64> {
+        vec![self.x[0], self.x[1], self.t as f64]
+    }
+    fn restore(&mut self, snap: &[f64]) -> Result<()> {
+        if snap.len() != 3 {
+            return Err(super::bad_snapshot("lqr", 3, snap.len()));
+        }
+        self.x = [snap[0], snap[1]];
+        self.t = snap[2] as usize;
+        Ok(())
     }
 }
 

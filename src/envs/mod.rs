@@ -6,11 +6,11 @@ pub mod noise;
 pub mod vehicle;
 
 use candle_core::Tensor;
-use rand::rngs::StdRng;
+use rand_chacha::ChaCha12Rng;
 
 use crate::{Error, Result};
 
-pub use noise::{NoiseKind, NoiseSpec, NoisyEnv};
+pub use noise::{LEVEL_NAMES, LevelArg, NoiseKind, NoiseSpec, NoisyEnv};
 
 /// One transition as the agent sees it.
 #[derive(Debug, Clone)]
@@ -29,10 +29,22 @@ pub trait Env: Send {
     fn act_dim(&self) -> usize;
     fn state_dim(&self) -> usize;
     fn max_steps(&self) -> usize;
-    fn reset(&mut self, rng: &mut StdRng) -> Vec<f64>;
+    fn reset(&mut self, rng: &mut ChaCha12Rng) -> Vec<f64>;
     /// `action` is in [-1, 1]; values outside are clipped by the task.
     fn step(&mut self, action: &[f64]) -> Result<Step>;
     fn true_state(&self) -> Vec<f64>;
+    /// Everything the next `step` depends on (simulator state, episode clock), so a run
+    /// interrupted mid-episode continues exactly where it stopped.
+    fn snapshot(&self) -> Vec<f64>;
+    /// Put back what [`Env::snapshot`] returned (a snapshot of the same task).
+    fn restore(&mut self, snap: &[f64]) -> Result<()>;
+}
+
+/// The error for a snapshot of the wrong length.
+pub(crate) fn bad_snapshot(env: &str, want: usize, got: usize) -> Error {
+    Error::config(format!(
+        "resume state: the {env} snapshot has {got} values, expected {want}; the checkpoint was made by another task"
+    ))
 }
 
 /// Output of one batched model step.
@@ -88,6 +100,18 @@ pub fn canonical_env(name: &str) -> Result<&'static str> {
             name: name.to_string(),
             valid: ENV_NAMES.join(", "),
         })
+}
+
+/// A task's two default observation-noise levels `[level1, level2]`, what `--noise level1` and
+/// `--noise level2` mean for it (derivations beside each constant; docs/envs.md has the table).
+pub fn noise_levels(env: &str) -> Result<[f64; 2]> {
+    Ok(match canonical_env(env)? {
+        "lqr" => lqr::NOISE_LEVELS,
+        "vehicle-dlc" | "vehicle-sine" => vehicle::NOISE_LEVELS,
+        other => mujoco::Task::from_name(other)
+            .expect("canonical_env returns only known names")
+            .noise_levels(),
+    })
 }
 
 /// Default algorithm for each task.

@@ -6,7 +6,7 @@
 //! standard deviation for `gaussian` and the bound σ of U[-σ, σ] for `uniform`.
 
 use rand::SeedableRng;
-use rand::rngs::StdRng;
+use rand_chacha::ChaCha12Rng;
 use rand_distr::{Distribution, Normal, Uniform};
 use serde::{Deserialize, Serialize};
 
@@ -35,6 +35,11 @@ pub struct NoiseSpec {
     pub kind: NoiseKind,
     /// Standard deviation (gaussian) or half-width (uniform), the same for every dimension.
     pub level: f64,
+    /// `level1` or `level2` when the level was chosen by name: a record of the name beside the
+    /// number it stood for on the run's task (the number is what is used). Kept only while the
+    /// number still equals that level (see `scenario::Scenario::load`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub level_name: Option<String>,
 }
 
 impl Default for NoiseSpec {
@@ -42,22 +47,81 @@ impl Default for NoiseSpec {
         NoiseSpec {
             kind: NoiseKind::Gaussian,
             level: 0.0,
+            level_name: None,
         }
     }
+}
+
+/// The names a noise level may be given by besides a number; `LEVEL_NAMES[i]` is
+/// `envs::noise_levels(task)[i]`.
+pub const LEVEL_NAMES: [&str; 2] = ["level1", "level2"];
+
+/// A noise level as written on the command line or in a scenario: a number, or one of the
+/// task's two default levels by name (resolved once the task is known).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LevelArg {
+    Value(f64),
+    /// Index into the task's `[level1, level2]`.
+    Named(usize),
+}
+
+impl LevelArg {
+    /// `level1`/`level2` (any case) or a finite number >= 0.
+    pub fn parse(s: &str) -> std::result::Result<LevelArg, String> {
+        let t = s.trim();
+        if let Some(i) = LEVEL_NAMES.iter().position(|n| n.eq_ignore_ascii_case(t)) {
+            return Ok(LevelArg::Named(i));
+        }
+        match t.parse::<f64>() {
+            // + 0.0 turns -0 into 0, so "-0" names the same directory as "0".
+            Ok(x) if x.is_finite() && x >= 0.0 => Ok(LevelArg::Value(x + 0.0)),
+            _ => Err(level_error(t, None)),
+        }
+    }
+}
+
+/// The one error line for a bad level, naming every valid choice (with the task's numbers when
+/// the task is known).
+fn level_error(got: &str, task: Option<(&str, [f64; 2])>) -> String {
+    let names = match task {
+        Some((env, l)) => format!("level1 ({} for {env}) or level2 ({} for {env})", l[0], l[1]),
+        None => "level1 or level2 (the task's default levels)".to_string(),
+    };
+    format!(
+        "noise level must be a finite number >= 0, {names} (got '{got}'); use e.g. --noise 0.1 or --noise level2"
+    )
 }
 
 impl NoiseSpec {
     pub fn validate(&self) -> std::result::Result<(), String> {
         if !self.level.is_finite() || self.level < 0.0 {
-            return Err(format!(
-                "noise level must be a finite number >= 0 (got {}); use e.g. --noise 0.1",
-                self.level
-            ));
+            return Err(level_error(&self.level.to_string(), None));
         }
         Ok(())
     }
 
-    pub fn add(&self, obs: &mut [f64], rng: &mut StdRng) {
+    /// Set the level from a number or a level name (`--noise`, `noise.level`), resolving names
+    /// against `env`'s default levels and recording the name in `level_name`.
+    pub fn set_level(&mut self, s: &str, env: &str) -> std::result::Result<(), String> {
+        let levels = super::noise_levels(env).map_err(|e| e.to_string());
+        let arg = LevelArg::parse(s).map_err(|e| match &levels {
+            Ok(l) => level_error(s.trim(), Some((env, *l))),
+            Err(_) => e,
+        })?;
+        match arg {
+            LevelArg::Value(x) => {
+                self.level = x;
+                self.level_name = None;
+            }
+            LevelArg::Named(i) => {
+                self.level = levels?[i];
+                self.level_name = Some(LEVEL_NAMES[i].to_string());
+            }
+        }
+        Ok(())
+    }
+
+    pub fn add(&self, obs: &mut [f64], rng: &mut ChaCha12Rng) {
         if self.level == 0.0 {
             return;
         }
@@ -78,7 +142,7 @@ impl NoiseSpec {
 pub struct NoisyEnv {
     pub inner: Box<dyn Env>,
     pub spec: NoiseSpec,
-    rng: StdRng,
+    rng: ChaCha12Rng,
 }
 
 impl NoisyEnv {
@@ -86,16 +150,25 @@ impl NoisyEnv {
         NoisyEnv {
             inner,
             spec,
-            rng: StdRng::seed_from_u64(seed),
+            rng: ChaCha12Rng::seed_from_u64(seed),
         }
     }
 
     /// Restart the noise stream (evaluations reuse the same noise sequence each time).
     pub fn reseed_noise(&mut self, seed: u64) {
-        self.rng = StdRng::seed_from_u64(seed);
+        self.rng = ChaCha12Rng::seed_from_u64(seed);
     }
 
-    pub fn reset(&mut self, rng: &mut StdRng) -> Vec<f64> {
+    /// The noise generator, for saving and restoring a run's exact position.
+    pub fn noise_rng(&self) -> &ChaCha12Rng {
+        &self.rng
+    }
+
+    pub fn set_noise_rng(&mut self, rng: ChaCha12Rng) {
+        self.rng = rng;
+    }
+
+    pub fn reset(&mut self, rng: &mut ChaCha12Rng) -> Vec<f64> {
         let mut obs = self.inner.reset(rng);
         self.spec.add(&mut obs, &mut self.rng);
         obs
@@ -125,7 +198,7 @@ impl Env for NoisyEnv {
     fn max_steps(&self) -> usize {
         self.inner.max_steps()
     }
-    fn reset(&mut self, rng: &mut StdRng) -> Vec<f64> {
+    fn reset(&mut self, rng: &mut ChaCha12Rng) -> Vec<f64> {
         NoisyEnv::reset(self, rng)
     }
     fn step(&mut self, action: &[f64]) -> Result<Step> {
@@ -133,5 +206,11 @@ impl Env for NoisyEnv {
     }
     fn true_state(&self) -> Vec<f64> {
         self.inner.true_state()
+    }
+    fn snapshot(&self) -> Vec<f64> {
+        self.inner.snapshot()
+    }
+    fn restore(&mut self, snap: &[f64]) -> Result<()> {
+        self.inner.restore(snap)
     }
 }

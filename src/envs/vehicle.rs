@@ -58,7 +58,7 @@
 use std::f64::consts::PI;
 
 use candle_core::{DType, Tensor};
-use rand::rngs::StdRng;
+use rand_chacha::ChaCha12Rng;
 use rand_distr::{Distribution, Uniform};
 use serde::{Deserialize, Serialize};
 
@@ -69,6 +69,12 @@ use crate::{Error, Result};
 /// `[x, y, φ, u, v, ω, t]`.
 pub const STATE_DIM: usize = 7;
 pub const ACT_DIM: usize = 2;
+
+/// Default Gaussian observation-noise levels `[level1, level2]` (`--noise level1|level2`): the two
+/// levels the paper's text reports vehicle results at (Table 1 has four levels), 0.05 (Fig. 2's
+/// traces) and 0.2 (the 81.7 % fluctuation reduction of the abstract). Both tracking tasks share
+/// them: the observation is the same 46 ego-frame errors and speeds.
+pub const NOISE_LEVELS: [f64; 2] = [0.05, 0.2];
 
 /// Reference path (GOPS `path_num`).
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
@@ -395,9 +401,9 @@ impl Env for Vehicle {
         self.cfg.max_steps
     }
 
-    fn reset(&mut self, rng: &mut StdRng) -> Vec<f64> {
+    fn reset(&mut self, rng: &mut ChaCha12Rng) -> Vec<f64> {
         let c = &self.cfg;
-        let uni = |rng: &mut StdRng, lo: f64, hi: f64| {
+        let uni = |rng: &mut ChaCha12Rng, lo: f64, hi: f64| {
             if lo == hi {
                 lo
             } else {
@@ -454,6 +460,19 @@ impl Env for Vehicle {
 
     fn true_state(&self) -> Vec<f64> {
         self.s.to_vec()
+    }
+    fn snapshot(&self) -> Vec<f64> {
+        let mut v = self.s.to_vec();
+        v.push(self.steps as f64);
+        v
+    }
+    fn restore(&mut self, snap: &[f64]) -> Result<()> {
+        if snap.len() != STATE_DIM + 1 {
+            return Err(super::bad_snapshot(self.name, STATE_DIM + 1, snap.len()));
+        }
+        self.s.copy_from_slice(&snap[..STATE_DIM]);
+        self.steps = snap[STATE_DIM] as usize;
+        Ok(())
     }
 }
 

@@ -43,6 +43,16 @@ pub enum Activation {
 impl Activation {
     pub fn apply(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         match self {
+            // The fused kernel: one vectorised pass each way instead of scalar erf forward and a
+            // dozen ops backward (src/nets/kernels.rs).
+            Activation::Gelu if super::kernels::fused_enabled() => super::kernels::gelu(x),
+            _ => self.apply_plain(x),
+        }
+    }
+
+    /// The activation with plain candle ops (the reference the fused kernels are tested against).
+    pub fn apply_plain(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        match self {
             Activation::Relu => x.relu(),
             // PyTorch's nn.GELU default is the exact (erf) form.
             Activation::Gelu => x.gelu_erf(),

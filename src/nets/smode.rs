@@ -25,7 +25,7 @@ use candle_core::{D, Module, Tensor, Var};
 use candle_nn::{Init, VarBuilder};
 use serde::{Deserialize, Serialize};
 
-use super::kernels::synaptic_drive;
+use super::kernels::{OdeLeak, OdeSpec, fused_enabled, smode_ode, synaptic_drive};
 use super::layers::{Activation, SnLinear, Trunk, inv_softplus, linear, softplus};
 use super::{Actor, Head};
 
@@ -315,6 +315,22 @@ impl SmoothLayer {
         })
     }
 
+    /// This layer's parameters flattened in the order of the fused kernel's layout
+    /// ([`OdeSpec`]): γ, μ, raw w, h's weight and bias, raw C_m, then raw g_l and v_l per leak.
+    fn flat_params(&self) -> candle_core::Result<Vec<Tensor>> {
+        let mut v = vec![
+            self.gamma.flatten_all()?,
+            self.mu.flatten_all()?,
+            self.w.flatten_all()?,
+            self.h.weight().flatten_all()?,
+            self.h.bias().expect("h has a bias").clone(),
+            self.cm.clone(),
+        ];
+        v.extend(self.gleak.iter().cloned());
+        v.extend(self.vleak.iter().cloned());
+        Ok(v)
+    }
+
     /// The bound g = tanh(h(pre)) for a batch of presynaptic states (for tests and plots).
     pub fn bound(&self, pre: &Tensor) -> candle_core::Result<Tensor> {
         self.h.forward(pre)?.tanh()
@@ -328,6 +344,8 @@ pub struct Smode {
     neurons: Vec<usize>,
     cfg: SmodeConfig,
     head: Head,
+    /// Run the ODE module as the fused kernel (default) or as plain candle ops.
+    fused: bool,
 }
 
 impl Smode {
@@ -372,6 +390,7 @@ impl Smode {
             neurons,
             cfg: cfg.clone(),
             head,
+            fused: fused_enabled(),
         })
     }
 
@@ -395,8 +414,94 @@ impl Smode {
         Ok(xs)
     }
 
+    /// Choose the fused ODE kernel (true, the default unless `SMODE_PLAIN_KERNELS=1`) or the
+    /// plain candle ops it is tested against (false). Both compute the same function.
+    pub fn set_fused(&mut self, fused: bool) {
+        self.fused = fused;
+    }
+
+    fn ode_spec(&self) -> OdeSpec {
+        let mut n_pre = self.layers[0].gamma.dim(0).unwrap_or(0);
+        let sizes = self
+            .neurons
+            .iter()
+            .map(|&n| {
+                let s = (n_pre, n);
+                n_pre = n;
+                s
+            })
+            .collect();
+        OdeSpec {
+            sizes,
+            leak: match self.cfg.leak {
+                LeakMode::None => OdeLeak::None,
+                LeakMode::Eq15 => OdeLeak::Eq15,
+                LeakMode::Ncps => OdeLeak::Ncps,
+            },
+            joint: self.cfg.schedule == Schedule::Joint,
+            unfolds: self.cfg.unfolds,
+            inv_dt: self.cfg.unfolds as f64 / self.cfg.elapsed_time,
+            last_only: self.cfg.penalty_at == PenaltyAt::LastUnfold,
+        }
+    }
+
+    fn n_counted(&self) -> f64 {
+        match self.cfg.penalty_at {
+            PenaltyAt::MeanOverUnfolds => self.cfg.unfolds as f64,
+            PenaltyAt::LastUnfold => 1.0,
+        }
+    }
+
+    /// The fused ODE module: [B, Σn + 2] = [new states | Σf | Σh²] per sample.
+    fn ode_fused(&self, feat: &Tensor, state: Option<&Tensor>) -> candle_core::Result<Tensor> {
+        let ns: usize = self.neurons.iter().sum();
+        let zero;
+        let state = match state {
+            Some(s) if !self.cfg.reset_state_every_step => s,
+            _ => {
+                zero = Tensor::zeros((feat.dim(0)?, ns), feat.dtype(), feat.device())?;
+                &zero
+            }
+        };
+        let mut pieces = Vec::new();
+        for l in &self.layers {
+            pieces.extend(l.flat_params()?);
+        }
+        smode_ode(feat, state, &Tensor::cat(&pieces, 0)?, &self.ode_spec())
+    }
+
+    /// E[Σf] and E[Σh²] (eq. 16) from the fused module's output.
+    fn penalty_terms(&self, out: &Tensor) -> candle_core::Result<(Tensor, Tensor)> {
+        let ns: usize = self.neurons.iter().sum();
+        let n = self.n_counted();
+        Ok((
+            (out.narrow(1, ns, 1)?.mean_all()? / n)?,
+            (out.narrow(1, ns + 1, 1)?.mean_all()? / n)?,
+        ))
+    }
+
     /// Run the ODE module: returns the new per-layer states and (E[Σf], E[Σh²]).
     pub fn ode(
+        &self,
+        feat: &Tensor,
+        state: Option<&Tensor>,
+    ) -> candle_core::Result<(Vec<Tensor>, Tensor, Tensor)> {
+        if self.fused {
+            let out = self.ode_fused(feat, state)?;
+            let (ef, eh) = self.penalty_terms(&out)?;
+            let mut xs = Vec::new();
+            let mut off = 0;
+            for &n in &self.neurons {
+                xs.push(out.narrow(1, off, n)?);
+                off += n;
+            }
+            return Ok((xs, ef, eh));
+        }
+        self.ode_plain(feat, state)
+    }
+
+    /// The ODE module with plain candle ops, eq. 15 step by step (the fused kernel's reference).
+    fn ode_plain(
         &self,
         feat: &Tensor,
         state: Option<&Tensor>,
@@ -485,6 +590,17 @@ impl Actor for Smode {
         train: bool,
     ) -> candle_core::Result<(Tensor, Option<Tensor>, Tensor)> {
         let feat = self.features(obs)?;
+        if self.fused {
+            // One op for the whole module; the state is a view of its output (no concatenation).
+            let out = self.ode_fused(&feat, state)?;
+            let (ef, eh) = self.penalty_terms(&out)?;
+            let ns: usize = self.neurons.iter().sum();
+            let n_last = *self.neurons.last().expect("3 layers");
+            let last = out.narrow(1, ns - n_last, n_last)?.contiguous()?;
+            let y = self.out.forward(&last, train)?;
+            let penalty = ((ef * self.cfg.lambda1)? + (eh * self.cfg.lambda2)?)?; // eq. 16
+            return Ok((y, Some(out.narrow(1, 0, ns)?), penalty));
+        }
         let (xs, ef, eh) = self.ode(&feat, state)?;
         let y = self.out.forward(xs.last().expect("3 layers"), train)?;
         let penalty = ((ef * self.cfg.lambda1)? + (eh * self.cfg.lambda2)?)?; // eq. 16

@@ -4,7 +4,7 @@
 use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::VarMap;
 use rand::Rng;
-use rand::rngs::StdRng;
+use rand_chacha::ChaCha12Rng;
 use smode::params::vars_with_prefix;
 
 pub type R<T> = candle_core::Result<T>;
@@ -18,7 +18,7 @@ pub fn vals(t: &Tensor) -> Vec<f64> {
         .unwrap()
 }
 
-pub fn randn(rng: &mut StdRng, shape: &[usize]) -> Tensor {
+pub fn randn(rng: &mut ChaCha12Rng, shape: &[usize]) -> Tensor {
     let n: usize = shape.iter().product();
     let v: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
     Tensor::from_vec(v, shape, &Device::Cpu).unwrap()
@@ -83,4 +83,66 @@ pub fn grad_check(
     );
     assert!(nonzero > 0, "{what}: all gradients are zero");
     checked
+}
+
+/// Every file and directory under `root`, by path relative to it: a directory maps to `None`, a
+/// file to its contents. Two snapshots compare equal exactly when nothing was created, removed
+/// or rewritten with other bytes (modification times are deliberately ignored).
+pub fn tree_snapshot(
+    root: &std::path::Path,
+) -> std::collections::BTreeMap<std::path::PathBuf, Option<Vec<u8>>> {
+    fn walk(
+        root: &std::path::Path,
+        d: &std::path::Path,
+        m: &mut std::collections::BTreeMap<std::path::PathBuf, Option<Vec<u8>>>,
+    ) {
+        let Ok(rd) = std::fs::read_dir(d) else { return };
+        for e in rd.flatten() {
+            let p = e.path();
+            let rel = p.strip_prefix(root).unwrap_or(&p).to_path_buf();
+            if p.is_dir() {
+                m.insert(rel, None);
+                walk(root, &p, m);
+            } else {
+                m.insert(rel, Some(std::fs::read(&p).unwrap_or_default()));
+            }
+        }
+    }
+    let mut m = std::collections::BTreeMap::new();
+    walk(root, root, &mut m);
+    m
+}
+
+/// What differs between two [`tree_snapshot`]s, one line per path, for failure messages.
+pub fn tree_diff(
+    before: &std::collections::BTreeMap<std::path::PathBuf, Option<Vec<u8>>>,
+    after: &std::collections::BTreeMap<std::path::PathBuf, Option<Vec<u8>>>,
+) -> Vec<String> {
+    let mut out = Vec::new();
+    for (p, v) in after {
+        match before.get(p) {
+            None => out.push(format!("created {}", p.display())),
+            Some(b) if b != v => out.push(format!("changed {}", p.display())),
+            _ => {}
+        }
+    }
+    for p in before.keys() {
+        if !after.contains_key(p) {
+            out.push(format!("removed {}", p.display()));
+        }
+    }
+    out
+}
+
+/// Copy the tree under `from` to `to` (created), files and directories only.
+pub fn copy_tree(from: &std::path::Path, to: &std::path::Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap().flatten() {
+        let (src, dst) = (e.path(), to.join(e.file_name()));
+        if src.is_dir() {
+            copy_tree(&src, &dst);
+        } else {
+            std::fs::copy(&src, &dst).unwrap();
+        }
+    }
 }

@@ -22,7 +22,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use mujoco_rs::prelude::{MjData, MjModel, MjtObjBase};
-use rand::rngs::StdRng;
+use rand_chacha::ChaCha12Rng;
 
 use super::{Env, Step};
 use crate::{Error, Result};
@@ -54,6 +54,11 @@ pub struct MjEnv {
     dt: f64,
     t: usize,
     faults: u64,
+    /// The task's position (x, y) as `step` last left the data: the next step's "before".
+    /// Gymnasium reads it from the data at the start of each step; caching it is the same value
+    /// (nothing touches the data between steps) and lets a restored snapshot reproduce it
+    /// without the previous step's stale kinematics.
+    position: [f64; 2],
 }
 
 impl MjEnv {
@@ -114,6 +119,7 @@ impl MjEnv {
             dt,
             t: 0,
             faults: 0,
+            position: [0.0; 2],
         })
     }
 
@@ -187,6 +193,7 @@ impl MjEnv {
         self.data.qvel_mut().copy_from_slice(qvel);
         self.data.forward();
         self.t = 0;
+        self.position = tasks::position(self.task, &self.ids, &self.model, &self.data);
         Ok(())
     }
 
@@ -206,7 +213,7 @@ impl MjEnv {
                 msg: format!("non-finite action[{i}] = {}", ctrl[i]),
             });
         }
-        let before = tasks::position(self.task, &self.ids, &self.model, &self.data);
+        let before = self.position;
         let warnings_before = self.warning_counts();
         let time_before = self.data.time();
 
@@ -218,6 +225,7 @@ impl MjEnv {
         self.t += 1;
 
         let after = tasks::position(self.task, &self.ids, &self.model, &self.data);
+        self.position = after;
         let velocity = [
             (after[0] - before[0]) / self.dt,
             (after[1] - before[1]) / self.dt,
@@ -287,7 +295,7 @@ impl Env for MjEnv {
         self.task.max_steps()
     }
 
-    fn reset(&mut self, rng: &mut StdRng) -> Vec<f64> {
+    fn reset(&mut self, rng: &mut ChaCha12Rng) -> Vec<f64> {
         let (qpos, qvel) = tasks::reset_state(self.task, &self.init_qpos, &self.init_qvel, rng);
         // Lengths come from the model and the noise is finite, so this cannot fail.
         if let Err(e) = self.set_state(&qpos, &qvel) {
@@ -319,5 +327,49 @@ impl Env for MjEnv {
         let mut s = self.data.qpos().to_vec();
         s.extend_from_slice(self.data.qvel());
         s
+    }
+
+    /// qpos, qvel, act, qacc_warmstart (the constraint solver starts from it, so it must come
+    /// back for bit-identical steps), ctrl, time, the episode clock and the cached position.
+    fn snapshot(&self) -> Vec<f64> {
+        let d = &self.data;
+        let mut s = Vec::new();
+        for part in [d.qpos(), d.qvel(), d.act(), d.qacc_warmstart(), d.ctrl()] {
+            s.extend_from_slice(part);
+        }
+        s.extend_from_slice(&[d.time(), self.t as f64, self.position[0], self.position[1]]);
+        s
+    }
+
+    fn restore(&mut self, snap: &[f64]) -> Result<()> {
+        let na = self.data.act().len();
+        let want = self.nq + 2 * self.nv + na + self.nu + 4;
+        if snap.len() != want {
+            return Err(super::bad_snapshot(self.task.name(), want, snap.len()));
+        }
+        if let Some(i) = snap.iter().position(|v| !v.is_finite()) {
+            return Err(Error::config(format!(
+                "resume state: {} snapshot value {i} is not finite",
+                self.task.name()
+            )));
+        }
+        let (qpos, rest) = snap.split_at(self.nq);
+        let (qvel, rest) = rest.split_at(self.nv);
+        let (act, rest) = rest.split_at(na);
+        let (warm, rest) = rest.split_at(self.nv);
+        let (ctrl, rest) = rest.split_at(self.nu);
+        self.data.reset();
+        self.data.qpos_mut().copy_from_slice(qpos);
+        self.data.qvel_mut().copy_from_slice(qvel);
+        self.data.act_mut().copy_from_slice(act);
+        self.data.ctrl_mut().copy_from_slice(ctrl);
+        // SAFETY: a plain field write on data this env owns exclusively.
+        unsafe { self.data.ffi_mut().time = rest[0] };
+        self.data.forward();
+        // mj_forward leaves qacc_warmstart alone, but write it last so nothing can.
+        self.data.qacc_warmstart_mut().copy_from_slice(warm);
+        self.t = rest[1] as usize;
+        self.position = [rest[2], rest[3]];
+        Ok(())
     }
 }

@@ -103,8 +103,14 @@ pub fn rollout(
 
     let text = read_text(init_state_json, "init state")?;
     let init: InitState = serde_json::from_str(&text).map_err(|e| {
+        // JSON has no NaN or Infinity: serde_json only says "expected value" at the token.
+        let hint = if ["NaN", "Infinity", "nan", "inf"].iter().any(|t| text.contains(t)) {
+            " (JSON has no NaN or Infinity; every value must be a finite number)"
+        } else {
+            ""
+        };
         Error::config(format!(
-            "init state {}: expected {{\"qpos\": [...], \"qvel\": [...]}} with finite numbers: {e}",
+            "init state {}: expected {{\"qpos\": [...], \"qvel\": [...]}} with finite numbers: {e}{hint}",
             init_state_json.display()
         ))
     })?;
@@ -130,7 +136,22 @@ pub fn rollout(
     out.push('\n');
     let mut n = 0;
     for (i, a) in actions.iter().enumerate() {
+        let faults = env.faults();
         let s = env.step_raw(a)?;
+        // MjEnv ends a faulted episode with zeroed observations, which suits training; a replay
+        // meant to match Gymnasium step for step would write a trace that no simulator produced.
+        if env.faults() != faults {
+            return Err(Error::Physics {
+                env: name.to_string(),
+                msg: format!(
+                    "the simulation went unstable at actions CSV {} row {} (NaN, inf or huge \
+                     values in the state, or a MuJoCo warning); no trace written: check the \
+                     init state and the actions",
+                    actions_csv.display(),
+                    i + 1
+                ),
+            });
+        }
         let _ = write!(
             out,
             "{i},{},{},{}",

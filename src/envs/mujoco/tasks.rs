@@ -17,7 +17,7 @@
 //! `get_body_com(name)` in Gymnasium is the body frame position `xpos`, used as such here.
 
 use mujoco_rs::prelude::{MjData, MjModel};
-use rand::rngs::StdRng;
+use rand_chacha::ChaCha12Rng;
 use rand_distr::{Distribution, StandardNormal, Uniform};
 use std::sync::Arc;
 
@@ -126,6 +126,30 @@ impl Task {
             Task::Reacher => 50,
             Task::Pusher => 100,
             _ => 1000,
+        }
+    }
+
+    /// Default Gaussian observation-noise levels `[level1, level2]` (standard deviations).
+    ///
+    /// The paper's Table 2 (its per-task levels) did not survive extraction; its text gives 0.05
+    /// and 0.1 for Walker2d and Ant (Table 7), kept exactly. The others are Walker2d's levels
+    /// scaled by scale(task) / scale(walker2d), rounded to two significant digits, where scale is
+    /// the median over the observation dimensions that vary (std > 1e-6) of each dimension's
+    /// standard deviation over 20,000 uniformly random agent steps (seed 0, reset at episode
+    /// ends). `cargo test --test noise_levels -- --ignored --nocapture` prints that derivation;
+    /// `tests/noise_levels.rs` checks these constants against a quick re-measurement. Ant's
+    /// measured ratio is 0.39 (it would get 0.019 / 0.039), but the paper states its levels.
+    pub fn noise_levels(self) -> [f64; 2] {
+        match self {
+            Task::Walker2d | Task::Ant => [0.05, 0.1],
+            Task::Hopper => [0.026, 0.052],
+            Task::HalfCheetah => [0.068, 0.14],
+            Task::Swimmer => [0.09, 0.18],
+            Task::Humanoid => [0.063, 0.13],
+            Task::InvertedPendulum => [0.042, 0.085],
+            Task::InvertedDoublePendulum => [0.037, 0.073],
+            Task::Reacher => [0.057, 0.11],
+            Task::Pusher => [0.035, 0.07],
         }
     }
 }
@@ -380,11 +404,11 @@ pub fn reward(
     }
 }
 
-fn uniform(rng: &mut StdRng, lo: f64, hi: f64) -> f64 {
+fn uniform(rng: &mut ChaCha12Rng, lo: f64, hi: f64) -> f64 {
     Uniform::new(lo, hi).expect("lo < hi").sample(rng)
 }
 
-fn normal(rng: &mut StdRng) -> f64 {
+fn normal(rng: &mut ChaCha12Rng) -> f64 {
     StandardNormal.sample(rng)
 }
 
@@ -393,15 +417,16 @@ pub fn reset_state(
     task: Task,
     init_qpos: &[f64],
     init_qvel: &[f64],
-    rng: &mut StdRng,
+    rng: &mut ChaCha12Rng,
 ) -> (Vec<f64>, Vec<f64>) {
     let mut qpos = init_qpos.to_vec();
     let mut qvel = init_qvel.to_vec();
-    let add_uniform = |v: &mut [f64], s: f64, rng: &mut StdRng| {
+    let add_uniform = |v: &mut [f64], s: f64, rng: &mut ChaCha12Rng| {
         v.iter_mut().for_each(|x| *x += uniform(rng, -s, s))
     };
-    let add_normal =
-        |v: &mut [f64], s: f64, rng: &mut StdRng| v.iter_mut().for_each(|x| *x += s * normal(rng));
+    let add_normal = |v: &mut [f64], s: f64, rng: &mut ChaCha12Rng| {
+        v.iter_mut().for_each(|x| *x += s * normal(rng))
+    };
     match task {
         Task::Walker2d | Task::Hopper => {
             add_uniform(&mut qpos, 5e-3, rng);

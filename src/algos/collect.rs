@@ -1,0 +1,294 @@
+//! The environments a training loop acts in: one, or `num_envs` stepped in parallel on worker
+//! threads. Each environment owns its simulator data (one `MjData` each for MuJoCo tasks, on a
+//! model shared read-only), its reset generator and its observation-noise generator, so the
+//! result of a step never depends on which thread ran it or in which order: the same seed gives
+//! the same transitions for any thread count.
+//!
+//! Recurrent actors: the state of all environments is one [N, S] tensor, carried from step to
+//! step; the row of an environment whose episode ended is zeroed (with one environment the state
+//! simply goes back to `None`, the zero state).
+
+use std::collections::HashMap;
+
+use candle_core::{DType, Device, Tensor};
+use rand::SeedableRng;
+use rand_chacha::ChaCha12Rng;
+use rayon::prelude::*;
+use serde_json::{Value, json};
+
+use super::trainer::{SEED_ENV, SEED_TRAIN_NOISE};
+use crate::envs::{Env, NoisyEnv};
+use crate::nets::Actor;
+use crate::params::{rng_from_json, rng_to_json, sub_seed};
+use crate::scenario::Scenario;
+use crate::{Error, Result};
+
+/// One environment and everything that continues its episode.
+struct Slot {
+    env: NoisyEnv,
+    reset_rng: ChaCha12Rng,
+    obs: Vec<f64>,
+    ep_ret: f64,
+}
+
+/// What one environment step gave, as the replay buffer stores it.
+pub struct Transition {
+    pub obs: Vec<f64>,
+    /// The true simulator state at `obs` (empty unless asked for: model-based algorithms).
+    pub true_state: Vec<f64>,
+    pub action: Vec<f64>,
+    pub reward: f64,
+    pub next_obs: Vec<f64>,
+    pub terminated: bool,
+}
+
+pub struct Envs {
+    slots: Vec<Slot>,
+    /// Recurrent actor state of every environment [N, S]; None is the zero state.
+    state: Option<Tensor>,
+    pool: Option<rayon::ThreadPool>,
+    obs_dim: usize,
+    act_dim: usize,
+    state_dim: usize,
+    /// Finished training episodes, over all environments.
+    pub episodes: u64,
+    /// Return of the last finished training episode (NaN before the first).
+    pub last_return: f64,
+}
+
+/// Seeds of environment `i`: environment 0 uses the run's streams themselves, so one
+/// environment trains exactly as it did before `--num-envs` existed.
+fn env_seed(seed: u64, purpose: u64, i: usize) -> u64 {
+    let s = sub_seed(seed, purpose);
+    if i == 0 { s } else { sub_seed(s, i as u64) }
+}
+
+impl Envs {
+    pub fn new(sc: &Scenario) -> Result<Self> {
+        let n = sc.num_envs.max(1);
+        let mut slots = Vec::with_capacity(n);
+        for i in 0..n {
+            let inner = crate::envs::make_env(&sc.env, &sc.env_config)?;
+            let mut env = NoisyEnv::new(
+                inner,
+                sc.noise.clone(),
+                env_seed(sc.seed, SEED_TRAIN_NOISE, i),
+            );
+            let mut reset_rng = ChaCha12Rng::seed_from_u64(env_seed(sc.seed, SEED_ENV, i));
+            let obs = env.reset(&mut reset_rng);
+            slots.push(Slot {
+                env,
+                reset_rng,
+                obs,
+                ep_ret: 0.0,
+            });
+        }
+        let (obs_dim, act_dim, state_dim) = {
+            let e = &slots[0].env;
+            (e.obs_dim(), e.act_dim(), e.state_dim())
+        };
+        // Worker threads only pay off with several environments; never more than the cores.
+        let pool = if n > 1 {
+            let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+            Some(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(n.min(cores))
+                    .thread_name(|i| format!("smode-env-{i}"))
+                    .build()
+                    .map_err(|e| Error::config(format!("cannot start env worker threads: {e}")))?,
+            )
+        } else {
+            None
+        };
+        Ok(Envs {
+            slots,
+            state: None,
+            pool,
+            obs_dim,
+            act_dim,
+            state_dim,
+            episodes: 0,
+            last_return: f64::NAN,
+        })
+    }
+
+    pub fn len(&self) -> usize {
+        self.slots.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.slots.is_empty()
+    }
+
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    pub fn act_dim(&self) -> usize {
+        self.act_dim
+    }
+
+    pub fn state_dim(&self) -> usize {
+        self.state_dim
+    }
+
+    /// The actor's output for every environment's current observation, one row per
+    /// environment, carrying the recurrent state.
+    pub fn policy_params(&mut self, actor: &dyn Actor) -> Result<Vec<Vec<f64>>> {
+        let n = self.slots.len();
+        let flat: Vec<f32> = self
+            .slots
+            .iter()
+            .flat_map(|s| s.obs.iter().map(|&v| v as f32))
+            .collect();
+        let x = Tensor::from_vec(flat, (n, self.obs_dim), &Device::Cpu)?;
+        let out = actor.forward(&x, self.state.as_ref(), false)?;
+        self.state = out.state.map(|s| s.detach());
+        Ok(out.params.to_dtype(DType::F64)?.to_vec2::<f64>()?)
+    }
+
+    /// Step the first `k` environments with `actions` (in parallel when there are several);
+    /// an environment whose episode ended is reset and its recurrent state zeroed.
+    pub fn step(
+        &mut self,
+        actions: &[Vec<f64>],
+        k: usize,
+        with_true_state: bool,
+    ) -> Result<Vec<Transition>> {
+        let run = |slot: &mut Slot, action: &Vec<f64>| -> Result<(Transition, Option<f64>)> {
+            let true_state = if with_true_state {
+                slot.env.inner.true_state()
+            } else {
+                Vec::new()
+            };
+            let step = slot.env.step(action)?;
+            slot.ep_ret += step.reward;
+            let mut finished = None;
+            let obs = std::mem::replace(&mut slot.obs, step.obs.clone());
+            if step.terminated || step.truncated {
+                finished = Some(slot.ep_ret);
+                slot.ep_ret = 0.0;
+                slot.obs = slot.env.reset(&mut slot.reset_rng);
+            }
+            let tr = Transition {
+                obs,
+                true_state,
+                action: action.clone(),
+                reward: step.reward,
+                next_obs: step.obs,
+                terminated: step.terminated,
+            };
+            Ok((tr, finished))
+        };
+        let slots = &mut self.slots[..k];
+        let results: Vec<Result<(Transition, Option<f64>)>> = match &self.pool {
+            Some(pool) => pool.install(|| {
+                slots
+                    .par_iter_mut()
+                    .zip(actions.par_iter())
+                    .map(|(s, a)| run(s, a))
+                    .collect()
+            }),
+            None => slots
+                .iter_mut()
+                .zip(actions)
+                .map(|(s, a)| run(s, a))
+                .collect(),
+        };
+        let mut out = Vec::with_capacity(k);
+        let mut ended = Vec::new();
+        for (i, r) in results.into_iter().enumerate() {
+            let (tr, finished) = r?;
+            if let Some(ret) = finished {
+                self.last_return = ret;
+                self.episodes += 1;
+                ended.push(i);
+            }
+            out.push(tr);
+        }
+        if !ended.is_empty() {
+            self.zero_state_rows(&ended)?;
+        }
+        Ok(out)
+    }
+
+    fn zero_state_rows(&mut self, rows: &[usize]) -> Result<()> {
+        let n = self.slots.len();
+        if n == 1 {
+            self.state = None;
+            return Ok(());
+        }
+        if let Some(s) = &self.state {
+            let mut keep = vec![1f32; n];
+            rows.iter().for_each(|&i| keep[i] = 0.0);
+            let mask = Tensor::from_vec(keep, (n, 1), &Device::Cpu)?.to_dtype(s.dtype())?;
+            self.state = Some(s.broadcast_mul(&mask)?);
+        }
+        Ok(())
+    }
+
+    /// Everything needed to continue: JSON (exact f64) plus the recurrent state tensor.
+    pub fn save(&self, tensors: &mut HashMap<String, Tensor>) -> Value {
+        if let Some(s) = &self.state {
+            tensors.insert("loop.policy_state".into(), s.clone());
+        }
+        let slots: Vec<Value> = self
+            .slots
+            .iter()
+            .map(|s| {
+                json!({
+                    "snapshot": s.env.snapshot(),
+                    "obs": s.obs,
+                    "ep_ret": s.ep_ret,
+                    "reset_rng": rng_to_json(&s.reset_rng),
+                    "noise_rng": rng_to_json(s.env.noise_rng()),
+                })
+            })
+            .collect();
+        json!({
+            "episodes": self.episodes,
+            "last_return": finite_or_null(self.last_return),
+            "slots": slots,
+        })
+    }
+
+    /// Inverse of [`Envs::save`].
+    pub fn restore(&mut self, v: &Value, tensors: &HashMap<String, Tensor>) -> Result<()> {
+        let bad =
+            |what: &str| Error::config(format!("resume state: {what} is missing or malformed"));
+        let slots = v["slots"].as_array().ok_or_else(|| bad("envs.slots"))?;
+        if slots.len() != self.slots.len() {
+            return Err(Error::config(format!(
+                "resume state holds {} environments but the run has num_envs = {}",
+                slots.len(),
+                self.slots.len()
+            )));
+        }
+        for (slot, sv) in self.slots.iter_mut().zip(slots) {
+            let snap: Vec<f64> = serde_json::from_value(sv["snapshot"].clone())
+                .map_err(|_| bad("envs.slots.snapshot"))?;
+            slot.env.restore(&snap)?;
+            slot.obs =
+                serde_json::from_value(sv["obs"].clone()).map_err(|_| bad("envs.slots.obs"))?;
+            if slot.obs.len() != self.obs_dim {
+                return Err(bad("envs.slots.obs"));
+            }
+            slot.ep_ret = sv["ep_ret"]
+                .as_f64()
+                .ok_or_else(|| bad("envs.slots.ep_ret"))?;
+            slot.reset_rng = rng_from_json(&sv["reset_rng"], "env reset").map_err(Error::config)?;
+            slot.env.set_noise_rng(
+                rng_from_json(&sv["noise_rng"], "obs noise").map_err(Error::config)?,
+            );
+        }
+        self.episodes = v["episodes"].as_u64().ok_or_else(|| bad("envs.episodes"))?;
+        self.last_return = v["last_return"].as_f64().unwrap_or(f64::NAN);
+        self.state = tensors.get("loop.policy_state").cloned();
+        Ok(())
+    }
+}
+
+/// JSON has no NaN or infinity: those become null (read back as the caller's default).
+pub fn finite_or_null(x: f64) -> Value {
+    if x.is_finite() { json!(x) } else { Value::Null }
+}

@@ -1,0 +1,409 @@
+//! Runs that survive (issue #9): SIGKILL then `--resume` continues bit for bit, SIGINT writes a
+//! checkpoint and says how to resume, resume refuses changed settings; and reproducibility
+//! (issue #5): the same seed gives the same progress.csv, also with several environments.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+fn smode(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_smode"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("run smode")
+}
+
+fn spawn(args: &[&str], cwd: &Path) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_smode"))
+        .args(args)
+        .current_dir(cwd)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn smode")
+}
+
+fn ok(o: &Output, what: &str) {
+    assert!(
+        o.status.success(),
+        "{what} failed: {}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// Every tensor's raw bytes (the metadata holds wall-clock times, so files differ as a whole).
+fn tensors(path: &Path) -> HashMap<String, Vec<u8>> {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("read {}: {e}", path.display()));
+    let st = safetensors::SafeTensors::deserialize(&bytes).expect("valid safetensors");
+    st.tensors()
+        .into_iter()
+        .map(|(n, v)| (n, v.data().to_vec()))
+        .collect()
+}
+
+fn step_of(path: &Path) -> u64 {
+    let bytes = std::fs::read(path).unwrap();
+    let (_, md) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
+    md.metadata().as_ref().unwrap()["step"].parse().unwrap()
+}
+
+/// progress.csv without the wall-clock column.
+fn progress(dir: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join("progress.csv")).unwrap();
+    text.lines()
+        .map(|l| {
+            let mut f: Vec<&str> = l.split(',').collect();
+            f.remove(1);
+            f.join(",")
+        })
+        .collect()
+}
+
+fn steps_column(dir: &Path) -> Vec<u64> {
+    progress(dir)
+        .iter()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect()
+}
+
+fn wait_for(path: &Path, child: &mut Child, limit: Duration) {
+    let t0 = Instant::now();
+    while !path.is_file() {
+        if let Some(st) = child.try_wait().unwrap() {
+            panic!("run ended ({st}) before {} appeared", path.display());
+        }
+        assert!(t0.elapsed() < limit, "{} never appeared", path.display());
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// A pseudo-random delay: the kill lands at a different step on every test run, as the issue
+/// asks; the value is printed so a failure can be replayed.
+fn random_delay(max_ms: u64) -> Duration {
+    let nanos = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap()
+        .subsec_nanos() as u64;
+    let ms = (nanos.wrapping_mul(6364136223846793005) >> 33) % max_ms;
+    eprintln!("kill delay {ms} ms after the first checkpoint");
+    Duration::from_millis(ms)
+}
+
+fn with_name<'a>(args: &[&'a str], name: &'a str) -> Vec<&'a str> {
+    let mut v = vec!["--out", "runs", "--quiet", "train"];
+    v.extend_from_slice(args);
+    v.extend_from_slice(&["--name", name]);
+    v
+}
+
+/// Train `args` uninterrupted, and again killed with SIGKILL at a random moment after the first
+/// checkpoint and resumed: the CSVs (but wall time) and every final tensor must be identical.
+fn kill_and_resume(args: &[&str], max_delay_ms: u64) {
+    let tmp = tempfile::tempdir().unwrap();
+    let cwd = tmp.path();
+    let mut full = with_name(args, "full");
+    full.push("--save-buffer");
+    ok(&smode(&full, cwd), "uninterrupted run");
+
+    let mut part = with_name(args, "part");
+    part.push("--save-buffer");
+    let mut child = spawn(&part, cwd);
+    let run: PathBuf = cwd.join("runs/part");
+    wait_for(
+        &run.join("checkpoints/last.safetensors"),
+        &mut child,
+        Duration::from_secs(120),
+    );
+    std::thread::sleep(random_delay(max_delay_ms));
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the run finished before it could be killed; make it longer"
+    );
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let killed_at = step_of(&run.join("checkpoints/last.safetensors"));
+    eprintln!("killed; last checkpoint at step {killed_at}");
+
+    let o = smode(
+        &[
+            "--out",
+            "runs",
+            "--quiet",
+            "train",
+            "--resume",
+            "runs/part",
+            "--save-buffer",
+        ],
+        cwd,
+    );
+    ok(&o, "resumed run");
+
+    let full_dir = cwd.join("runs/full");
+    let steps = steps_column(&run);
+    let mut sorted = steps.clone();
+    sorted.sort();
+    sorted.dedup();
+    assert_eq!(steps, sorted, "steps duplicated or out of order: {steps:?}");
+    assert_eq!(steps, steps_column(&full_dir), "steps missing");
+    assert_eq!(
+        progress(&run),
+        progress(&full_dir),
+        "progress.csv differs from the uninterrupted run"
+    );
+    let (a, b) = (
+        tensors(&full_dir.join("checkpoints/last.safetensors")),
+        tensors(&run.join("checkpoints/last.safetensors")),
+    );
+    assert_eq!(a.len(), b.len());
+    let differ: Vec<&String> = a.keys().filter(|k| a.get(*k) != b.get(*k)).collect();
+    assert!(differ.is_empty(), "tensors differ after resume: {differ:?}");
+}
+
+#[test]
+fn sigkill_then_resume_is_bit_identical_lqr_infadp() {
+    kill_and_resume(
+        &[
+            "--env",
+            "lqr",
+            "--net",
+            "smode",
+            "--steps",
+            "6000",
+            "--set",
+            "eval.interval=500",
+            "--set",
+            "eval.episodes=2",
+        ],
+        1500,
+    );
+}
+
+#[test]
+fn sigkill_then_resume_is_bit_identical_hopper_dsac() {
+    // MuJoCo mid-episode (simulator snapshot, warm start), DSAC-T's σ̄ and noise streams.
+    kill_and_resume(
+        &[
+            "--env",
+            "hopper",
+            "--net",
+            "mlp",
+            "--algo",
+            "dsac",
+            "--steps",
+            "6000",
+            "--set",
+            "eval.interval=500",
+            "--set",
+            "eval.episodes=1",
+            "--set",
+            "dsac.critic_hidden=[32,32]",
+            "--set",
+            "dsac.warmup_steps=300",
+            "--set",
+            "dsac.batch_size=32",
+            "--set",
+            "dsac.env_steps_per_update=2",
+        ],
+        1500,
+    );
+}
+
+#[test]
+fn sigint_writes_a_checkpoint_and_says_how_to_resume() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cwd = tmp.path();
+    let args = with_name(
+        &[
+            "--env",
+            "lqr",
+            "--net",
+            "mlp",
+            "--steps",
+            "200000",
+            "--set",
+            "eval.interval=100000",
+        ],
+        "r",
+    );
+    let mut child = spawn(&args, cwd);
+    let run = cwd.join("runs/r");
+    wait_for(
+        &run.join("config.yaml"),
+        &mut child,
+        Duration::from_secs(60),
+    );
+    std::thread::sleep(Duration::from_millis(800));
+    assert!(child.try_wait().unwrap().is_none(), "run ended early");
+    let st = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "exit code after SIGINT");
+    let err = String::from_utf8_lossy(&out.stderr);
+    let last = err.trim().lines().last().unwrap_or_default().to_string();
+    assert!(
+        last.contains("interrupted at step")
+            && last.contains("smode train --resume runs/r")
+            && !err.contains("panicked"),
+        "message: {err}"
+    );
+    let ckpt = run.join("checkpoints/last.safetensors");
+    let step = step_of(&ckpt);
+    assert!(
+        last.contains(&format!("step {step};")),
+        "message names step {step}: {last}"
+    );
+    assert!(step > 0 && step < 100_000, "interrupted at step {step}");
+
+    // It continues (a short budget so the test stays quick): only --steps may change.
+    let target = (step + 300).to_string();
+    let o = smode(
+        &[
+            "--out", "runs", "--quiet", "train", "--resume", "runs/r", "--steps", &target,
+        ],
+        cwd,
+    );
+    ok(&o, "resume after SIGINT");
+    assert_eq!(step_of(&ckpt).to_string(), target);
+    let config = std::fs::read_to_string(run.join("config.yaml")).unwrap();
+    assert!(config.contains(&format!("steps: {target}")), "{config}");
+}
+
+#[test]
+fn resume_refuses_changes_and_finished_runs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cwd = tmp.path();
+    let args = with_name(
+        &[
+            "--env",
+            "lqr",
+            "--net",
+            "mlp",
+            "--steps",
+            "400",
+            "--set",
+            "eval.interval=200",
+            "--set",
+            "eval.episodes=1",
+        ],
+        "r",
+    );
+    ok(&smode(&args, cwd), "short run");
+    let before = std::fs::read(cwd.join("runs/r/progress.csv")).unwrap();
+    let one_line_error = |extra: &[&str], needle: &str| {
+        let mut a = vec!["--out", "runs", "train", "--resume", "runs/r"];
+        a.extend_from_slice(extra);
+        let o = smode(&a, cwd);
+        let err = String::from_utf8_lossy(&o.stderr).trim().to_string();
+        assert_eq!(o.status.code(), Some(2), "{extra:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{extra:?}: {err}");
+        assert!(err.contains(needle), "{extra:?}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    };
+    one_line_error(&["--net", "smode"], "net would change from mlp to smode");
+    one_line_error(&["--set", "infadp.actor_lr=1e-2"], "infadp.actor_lr");
+    one_line_error(&["--noise", "0.3"], "noise.level");
+    one_line_error(&["--seed", "7"], "seed would change");
+    one_line_error(&[], "already reached step 400");
+    let o = smode(&["--out", "runs", "train", "--resume", "runs/nope"], cwd);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(
+        std::fs::read(cwd.join("runs/r/progress.csv")).unwrap(),
+        before,
+        "a refused resume must not touch the run"
+    );
+    // Without a saved buffer the run still continues (refilling the buffer first).
+    let o = smode(
+        &[
+            "--out", "runs", "--quiet", "train", "--resume", "runs/r", "--steps", "800",
+        ],
+        cwd,
+    );
+    ok(&o, "resume without buffer");
+    assert_eq!(steps_column(&cwd.join("runs/r")), vec![200, 400, 600, 800]);
+}
+
+/// Issue #5, item 4: the same seed reproduces the first 10k steps of progress.csv (one thread)
+/// on Walker2d with DSAC-T: updates start at step 1000 so most of the 10k steps train.
+#[test]
+fn same_seed_same_first_10k_steps_walker2d_dsac() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cwd = tmp.path();
+    let base = [
+        "--env",
+        "walker2d",
+        "--net",
+        "mlp",
+        "--algo",
+        "dsac",
+        "--steps",
+        "10000",
+        "--seed",
+        "3",
+        "--set",
+        "eval.interval=2500",
+        "--set",
+        "eval.episodes=2",
+        "--set",
+        "dsac.warmup_steps=1000",
+        "--set",
+        "dsac.critic_hidden=[64,64]",
+        "--set",
+        "dsac.env_steps_per_update=4",
+    ];
+    for name in ["a", "b"] {
+        let mut a = vec!["--threads", "1"];
+        a.extend(with_name(&base, name));
+        ok(&smode(&a, cwd), "walker2d run");
+    }
+    let (a, b) = (progress(&cwd.join("runs/a")), progress(&cwd.join("runs/b")));
+    assert_eq!(a.len(), 5, "{a:?}");
+    assert_eq!(a, b, "same seed, different progress.csv");
+    let updates: u64 = a[4].split(',').nth(1).unwrap().parse().unwrap();
+    assert_eq!(updates, 2250, "updates in 10k steps");
+}
+
+/// `--num-envs 3`: several environments on worker threads are still reproducible, and the step
+/// budget is exact even when it is not a multiple of the number of environments.
+#[test]
+fn num_envs_is_reproducible_and_counts_steps_exactly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cwd = tmp.path();
+    let base = [
+        "--env",
+        "hopper",
+        "--net",
+        "smode",
+        "--algo",
+        "sac",
+        "--num-envs",
+        "3",
+        "--steps",
+        "2000",
+        "--set",
+        "eval.interval=1000",
+        "--set",
+        "eval.episodes=1",
+        "--set",
+        "sac.critic_hidden=[32,32]",
+        "--set",
+        "sac.warmup_steps=500",
+        "--set",
+        "sac.batch_size=32",
+    ];
+    for name in ["a", "b"] {
+        ok(&smode(&with_name(&base, name), cwd), "num-envs run");
+    }
+    let (a, b) = (progress(&cwd.join("runs/a")), progress(&cwd.join("runs/b")));
+    assert_eq!(a, b);
+    // Evaluations at the first iteration at or past each interval; the last at exactly 2000.
+    assert_eq!(steps_column(&cwd.join("runs/a")), vec![1002, 2000]);
+    let config = std::fs::read_to_string(cwd.join("runs/a/config.yaml")).unwrap();
+    assert!(config.contains("num_envs: 3"), "{config}");
+}
