@@ -54,6 +54,9 @@ fn main() -> anyhow::Result<()> {
             }
         }
         println!("action_latency_us {net} {:.1}", median(lat));
+        if std::env::var("SMODE_BENCH_LATENCY_ONLY").is_ok() {
+            continue; // for profiling the batch-1 path alone
+        }
         let obs = Tensor::randn(0f32, 1.0, (256, obs_dim), &Device::Cpu)?;
         let mut fb = Vec::new();
         for i in 0..25 {

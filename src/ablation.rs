@@ -12,12 +12,13 @@ use rand_chacha::ChaCha12Rng;
 use serde::{Deserialize, Serialize};
 use serde_yaml_ng::Value;
 
+use crate::control::mpc::{MpcConfig, evaluate_mpc};
 use crate::envs::{NoiseKind, NoisyEnv};
 use crate::metrics::{evaluate, mean_std};
 use crate::params::sub_seed;
 use crate::plot::{Panel, Series, save_png};
 use crate::rundir::{CONFIG_FILE, write_atomic};
-use crate::scenario::Scenario;
+use crate::scenario::{EnvConfig, Scenario};
 use crate::{Error, Result};
 
 /// What is ablated.
@@ -28,22 +29,37 @@ pub enum What {
     Regularisers,
     /// Paper Table 4: spectral normalisation of the output layer on and off.
     SpectralNorm,
+    /// Paper §4.2, Table 1: the four policy networks, each trained with the task's algorithm.
+    Nets,
 }
 
 impl What {
+    pub const ALL: [What; 3] = [What::Regularisers, What::SpectralNorm, What::Nets];
+
     pub fn parse(s: &str) -> Result<What> {
         match s {
             "regularisers" | "regularizers" => Ok(What::Regularisers),
             "spectral-norm" => Ok(What::SpectralNorm),
+            "nets" => Ok(What::Nets),
             _ => Err(Error::UnknownName {
                 kind: "ablation",
                 name: s.into(),
-                valid: "regularisers, spectral-norm".into(),
+                valid: "regularisers, spectral-norm, nets".into(),
             }),
         }
     }
 
-    /// (variant name, scenario overrides) for each arm.
+    /// The `--what` name (also the output directory's suffix).
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            What::Regularisers => "regularisers",
+            What::SpectralNorm => "spectral-norm",
+            What::Nets => "nets",
+        }
+    }
+
+    /// (variant name, scenario overrides) for each arm. Every run starts as SmODE (`plan`), so
+    /// an arm that changes the network says so with `net`.
     pub fn variants(&self) -> Vec<(&'static str, Vec<(&'static str, &'static str)>)> {
         match self {
             What::Regularisers => vec![
@@ -62,7 +78,33 @@ impl What {
                     vec![("nets.smode.spectral_norm", "false")],
                 ),
             ],
+            // Table 1's order: MLP, SmODE, LipsNet, LTC (MPC is the grid's `mpc_baseline`).
+            What::Nets => vec![
+                ("mlp", vec![("net", "mlp")]),
+                ("smode", vec![("net", "smode")]),
+                ("lipsnet", vec![("net", "lipsnet")]),
+                ("ltc", vec![("net", "ltc")]),
+            ],
         }
+    }
+
+    /// The arms named in `names` (all of them when empty), in the grid's order.
+    pub fn select(
+        &self,
+        names: &[String],
+    ) -> std::result::Result<Vec<(&'static str, Vec<(&'static str, &'static str)>)>, String> {
+        let all = self.variants();
+        if let Some(bad) = names.iter().find(|n| !all.iter().any(|(v, _)| v == n)) {
+            return Err(format!(
+                "variants: '{bad}' is not a variant of --what {} (valid: {})",
+                self.as_str(),
+                all.iter().map(|(v, _)| *v).collect::<Vec<_>>().join(", ")
+            ));
+        }
+        Ok(all
+            .into_iter()
+            .filter(|(v, _)| names.is_empty() || names.iter().any(|n| n == v))
+            .collect())
     }
 }
 
@@ -70,12 +112,23 @@ impl What {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct AblationConfig {
+    /// The task. A grid file that names it is for that task only (a contradicting `--env` is
+    /// an error); one that does not (ablation-lqr.yaml) takes `--env`.
     pub env: String,
+    /// The ablation this grid is for, the same way: declared, a contradicting `--what` is an
+    /// error; absent, `--what` chooses (ablation-lqr.yaml serves regularisers and spectral-norm).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub what: Option<What>,
+    /// Which of the ablation's arms to run (empty: all), e.g. `[mlp, smode]`.
+    pub variants: Vec<String>,
     pub noise_kind: NoiseKind,
     pub levels: Vec<f64>,
     pub seeds: u64,
     pub steps: u64,
     pub eval_episodes: usize,
+    /// Also evaluate the MPC baseline (noise-free, as paper Table 1 / Fig. 2), once per seed with
+    /// that seed's evaluation episodes, and report it beside the grid. Needs a task model.
+    pub mpc_baseline: bool,
     /// Scenario values applied to every run (`key.path: value`).
     pub set: std::collections::BTreeMap<String, Value>,
 }
@@ -84,11 +137,14 @@ impl Default for AblationConfig {
     fn default() -> Self {
         AblationConfig {
             env: "lqr".into(),
+            what: None,
+            variants: vec![],
             noise_kind: NoiseKind::Uniform,
             levels: vec![0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
             seeds: 5,
             steps: 40_000,
             eval_episodes: 20,
+            mpc_baseline: false,
             set: Default::default(),
         }
     }
@@ -136,7 +192,7 @@ pub struct RunResult {
 /// Build every run's scenario up front, so a bad setting fails before anything trains.
 pub fn plan(cfg: &AblationConfig, what: What, out: &Path) -> Result<Vec<Job>> {
     let mut jobs = Vec::new();
-    for (variant, sets) in what.variants() {
+    for (variant, sets) in what.select(&cfg.variants).map_err(Error::config)? {
         for &level in &cfg.levels {
             for seed in 0..cfg.seeds {
                 let mut ov: Vec<(String, String)> = vec![
@@ -288,6 +344,100 @@ pub fn run_all(
         .collect())
 }
 
+/// The variant name of the MPC baseline in `mpc.csv` and the summary.
+pub const MPC: &str = "mpc";
+
+/// The MPC baseline beside a grid (paper Table 1's last row; Fig. 2's noise-free reference):
+/// for every seed of the grid, `eval_episodes` episodes from the initial states that seed's
+/// runs are evaluated on (`evaluate_mpc` draws them from `sub_seed(seed, SEED_EVAL_ENV)`, as
+/// `run_job` does), with the true state observed. Each seed's result is kept in
+/// `<out>/mpc/s<seed>.csv`, so a resumed grid does not plan those episodes again (about 1–2 s of
+/// CPU per vehicle episode, src/control/mpc.rs).
+pub fn mpc_baseline(
+    cfg: &AblationConfig,
+    env_cfg: &EnvConfig,
+    out: &Path,
+    workers: usize,
+) -> Result<Vec<RunResult>> {
+    let dir = out.join("mpc");
+    std::fs::create_dir_all(&dir).map_err(|source| Error::Write {
+        path: dir.clone(),
+        source,
+    })?;
+    let mpc_cfg = MpcConfig::default();
+    write_atomic(
+        &dir.join("mpc.yaml"),
+        serde_yaml_ng::to_string(&mpc_cfg)
+            .map_err(|e| Error::config(e.to_string()))?
+            .as_bytes(),
+    )?;
+    let header = "variant,noise,seed,tar,fluctuation,episodes\n";
+    let cached = |seed: u64| -> Option<RunResult> {
+        let text = std::fs::read_to_string(dir.join(format!("s{seed}.csv"))).ok()?;
+        let f: Vec<&str> = text.lines().nth(1)?.split(',').collect();
+        // A cached result for another episode count is not this grid's baseline.
+        (f.get(5)?.parse::<usize>().ok()? == cfg.eval_episodes).then_some(())?;
+        Some(RunResult {
+            variant: MPC.into(),
+            level: 0.0,
+            seed,
+            tar: f.get(3)?.parse().ok()?,
+            fluctuation: f.get(4)?.parse().ok()?,
+        })
+    };
+    let results: Mutex<Vec<Option<RunResult>>> = Mutex::new((0..cfg.seeds).map(cached).collect());
+    let todo: Vec<u64> = (0..cfg.seeds)
+        .filter(|&s| results.lock().expect("lock")[s as usize].is_none())
+        .collect();
+    let next = AtomicUsize::new(0);
+    let failure: Mutex<Option<Error>> = Mutex::new(None);
+    std::thread::scope(|sc| {
+        for _ in 0..workers.max(1).min(todo.len().max(1)) {
+            sc.spawn(|| {
+                while failure.lock().expect("lock").is_none() {
+                    let Some(&seed) = todo.get(next.fetch_add(1, Ordering::SeqCst)) else {
+                        return;
+                    };
+                    let done = evaluate_mpc(&cfg.env, env_cfg, cfg.eval_episodes, seed, &mpc_cfg)
+                        .and_then(|ev| {
+                            let r = RunResult {
+                                variant: MPC.into(),
+                                level: 0.0,
+                                seed,
+                                tar: ev.tar,
+                                fluctuation: ev.fluct,
+                            };
+                            let text = format!(
+                                "{header}{},{},{},{},{},{}\n",
+                                r.variant, r.level, r.seed, r.tar, r.fluctuation, cfg.eval_episodes
+                            );
+                            write_atomic(&dir.join(format!("s{seed}.csv")), text.as_bytes())?;
+                            Ok(r)
+                        });
+                    match done {
+                        Ok(r) => results.lock().expect("lock")[seed as usize] = Some(r),
+                        Err(e) => {
+                            let mut f = failure.lock().expect("lock");
+                            if f.is_none() {
+                                *f = Some(Error::config(format!("MPC baseline, seed {seed}: {e}")));
+                            }
+                        }
+                    }
+                }
+            });
+        }
+    });
+    if let Some(e) = failure.into_inner().expect("lock") {
+        return Err(e);
+    }
+    Ok(results
+        .into_inner()
+        .expect("lock")
+        .into_iter()
+        .map(|r| r.expect("every seed ran"))
+        .collect())
+}
+
 /// Mean ± std per (variant, level), in grid order.
 pub struct Cell {
     pub variant: String,
@@ -346,8 +496,61 @@ pub fn summary_md(cells: &[Cell], kind: NoiseKind) -> String {
     s
 }
 
+/// `summary.md`: the grid's table, then the MPC baseline as one more row (it observes the
+/// true state, so one row stands for every level) and, where the grid has both `smode` and
+/// `mlp` (`--what nets`), SmODE's change in fluctuation against MLP at each level: the paper's
+/// headline figure is −81.7 % at Gaussian 0.2 (§4.2, Table 1).
+pub fn report_md(cells: &[Cell], kind: NoiseKind, mpc: Option<&Cell>) -> String {
+    let mut s = summary_md(cells, kind);
+    if let Some(m) = mpc {
+        s.push_str(&format!(
+            "| {} | none (true state) | {:.3} ± {:.3} | {:.5} ± {:.5} | {} |\n",
+            MPC, m.tar.0, m.tar.1, m.fluctuation.0, m.fluctuation.1, m.n
+        ));
+        s.push_str(&format!(
+            "\nMPC baseline (noise-free): TAR {:.3} ± {:.3}, fluctuation {:.5} ± {:.5}; mean ± std \
+             over {} seed(s), each on the initial states its runs are evaluated on.\n",
+            m.tar.0, m.tar.1, m.fluctuation.0, m.fluctuation.1, m.n
+        ));
+    }
+    if let Some(line) = fluctuation_change(cells, "smode", "mlp") {
+        s.push_str(&format!(
+            "\nSmODE vs MLP fluctuation: {line} (paper: −81.7% at 0.2)\n"
+        ));
+    }
+    s
+}
+
+/// `−x% at <level>` for every level where both variants have a cell with a non-zero reference:
+/// (mean fluctuation of `of` − that of `vs`) / that of `vs`.
+fn fluctuation_change(cells: &[Cell], of: &str, vs: &str) -> Option<String> {
+    let parts: Vec<String> = cells
+        .iter()
+        .filter(|c| c.variant == of)
+        .filter_map(|c| {
+            let r = cells
+                .iter()
+                .find(|r| r.variant == vs && r.level == c.level)?;
+            (r.fluctuation.0 != 0.0).then(|| {
+                let pct = 100.0 * (c.fluctuation.0 - r.fluctuation.0) / r.fluctuation.0;
+                // The paper writes reductions with a minus sign; so does this, with U+2212.
+                let sign = if pct < 0.0 { "−" } else { "+" };
+                format!("{sign}{:.1}% at {}", pct.abs(), c.level)
+            })
+        })
+        .collect();
+    (!parts.is_empty()).then(|| parts.join(", "))
+}
+
 /// Two panels: TAR and fluctuation against noise, a band (± std) per variant.
-pub fn figure(path: &Path, cells: &[Cell], env: &str, kind: NoiseKind) -> Result<()> {
+/// The MPC baseline, when given, is a flat line over the levels (it sees no noise).
+pub fn figure(
+    path: &Path,
+    cells: &[Cell],
+    mpc: Option<&Cell>,
+    env: &str,
+    kind: NoiseKind,
+) -> Result<()> {
     let mut variants: Vec<String> = Vec::new();
     for c in cells {
         if !variants.contains(&c.variant) {
@@ -373,6 +576,19 @@ pub fn figure(path: &Path, cells: &[Cell], env: &str, kind: NoiseKind) -> Result
                     ),
                 }
             })
+            .chain(mpc.map(|m| {
+                let (lo, hi) = cells
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |a, c| {
+                        (a.0.min(c.level), a.1.max(c.level))
+                    });
+                Series {
+                    label: format!("{MPC} (noise-free)"),
+                    x: vec![lo, hi],
+                    y: vec![pick(m).0; 2],
+                    band: None,
+                }
+            }))
             .collect(),
     };
     save_png(

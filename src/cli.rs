@@ -45,13 +45,16 @@ pub enum Command {
 
 #[derive(Args, Debug)]
 pub struct AblateArgs {
-    /// Task (lqr; MuJoCo tasks once DSAC-T exists).
-    #[arg(long, default_value = "lqr")]
-    pub env: String,
-    /// regularisers (paper Fig. 3) or spectral-norm (paper Table 4).
-    #[arg(long, default_value = "regularisers")]
-    pub what: String,
-    /// Grid file (default: the built-in scenarios/ablation-<env>.yaml).
+    /// Task: lqr (regularisers, spectral-norm) or vehicle-dlc (nets, paper Table 1); default:
+    /// the grid file's env, else lqr.
+    #[arg(long)]
+    pub env: Option<String>,
+    /// regularisers (paper Fig. 3), spectral-norm (paper Table 4) or nets (paper Table 1: MLP,
+    /// SmODE, LipsNet, LTC); default: the grid file's what, else regularisers.
+    #[arg(long)]
+    pub what: Option<String>,
+    /// Grid file (default: the built-in grid of --env and --what, e.g.
+    /// scenarios/ablation-lqr.yaml, scenarios/table1-vehicle.yaml).
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Parallel runs (default: the number of cores).
@@ -63,6 +66,9 @@ pub struct AblateArgs {
     /// Noise levels, comma-separated (overrides the grid file).
     #[arg(long, value_delimiter = ',')]
     pub levels: Option<Vec<f64>>,
+    /// Only these variants, comma-separated, e.g. mlp,smode (overrides the grid file).
+    #[arg(long, value_delimiter = ',')]
+    pub variants: Option<Vec<String>>,
     /// Environment steps per run (overrides the grid file).
     #[arg(long)]
     pub steps: Option<u64>,

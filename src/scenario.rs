@@ -331,16 +331,52 @@ pub fn builtin(env: &str) -> Option<(&'static str, &'static str)> {
             "scenarios/walker2d-dsac.yaml",
             include_str!("../scenarios/walker2d-dsac.yaml"),
         )),
+        // The other MuJoCo tasks of the paper (App. E, Table 11): Table 10's DSAC-T settings
+        // with each task's λ1, λ2 and SmODE neurons.
+        "humanoid" => Some((
+            "scenarios/humanoid-dsac.yaml",
+            include_str!("../scenarios/humanoid-dsac.yaml"),
+        )),
+        "pusher" => Some((
+            "scenarios/pusher-dsac.yaml",
+            include_str!("../scenarios/pusher-dsac.yaml"),
+        )),
+        "hopper" => Some((
+            "scenarios/hopper-dsac.yaml",
+            include_str!("../scenarios/hopper-dsac.yaml"),
+        )),
+        "reacher" => Some((
+            "scenarios/reacher-dsac.yaml",
+            include_str!("../scenarios/reacher-dsac.yaml"),
+        )),
+        "ant" => Some((
+            "scenarios/ant-dsac.yaml",
+            include_str!("../scenarios/ant-dsac.yaml"),
+        )),
+        "inverted-double-pendulum" => Some((
+            "scenarios/inverted-double-pendulum-dsac.yaml",
+            include_str!("../scenarios/inverted-double-pendulum-dsac.yaml"),
+        )),
         _ => None,
     }
 }
 
-/// The built-in ablation grid of a task, if it has one.
-pub fn builtin_ablation(env: &str) -> Option<(&'static str, &'static str)> {
-    match crate::envs::canonical_env(env).ok()? {
-        "lqr" => Some((
+/// The built-in grid of `smode ablate --env <env> --what <what>`, if there is one.
+pub fn builtin_ablation(
+    env: &str,
+    what: crate::ablation::What,
+) -> Option<(&'static str, &'static str)> {
+    use crate::ablation::What;
+    match (crate::envs::canonical_env(env).ok()?, what) {
+        // Paper §4.4 / Fig. 3 and Table 4: one LQR grid serves both SmODE ablations.
+        ("lqr", What::Regularisers | What::SpectralNorm) => Some((
             "scenarios/ablation-lqr.yaml",
             include_str!("../scenarios/ablation-lqr.yaml"),
+        )),
+        // Paper §4.2 / Table 1: the four networks on the double lane change.
+        ("vehicle-dlc", What::Nets) => Some((
+            "scenarios/table1-vehicle.yaml",
+            include_str!("../scenarios/table1-vehicle.yaml"),
         )),
         _ => None,
     }

@@ -1,5 +1,6 @@
 //! `smode ablate` end to end on a reduced LQR grid: CSV, summary and PNG are well formed, and a
-//! second invocation resumes without redoing finished runs.
+//! second invocation resumes without redoing finished runs. A reduced Table 1 grid (`--what
+//! nets` on vehicle-dlc) checks the four networks and the MPC baseline the same way.
 
 use std::path::Path;
 use std::process::Command;
@@ -95,9 +96,136 @@ fn reduced_lqr_grid_end_to_end_and_resume() {
     assert!(one.is_file());
 }
 
+fn png_size(path: &Path) -> (u32, u32) {
+    let png = std::fs::read(path).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "not a PNG");
+    assert_eq!(&png[12..16], b"IHDR");
+    let w = u32::from_be_bytes(png[16..20].try_into().unwrap());
+    let h = u32::from_be_bytes(png[20..24].try_into().unwrap());
+    (w, h)
+}
+
+/// The built-in Table 1 grid (scenarios/table1-vehicle.yaml) cut down to 1 seed, 2 levels, 1100
+/// steps (barely past INFADP's 1000 warm-up steps) and 2 evaluation episodes: 8 runs of under a
+/// second each (LTC, the slowest, about 0.7 s) and 2 MPC episodes (1–2 s each).
+#[test]
+fn reduced_table1_nets_grid_end_to_end() {
+    let tmp = tempfile::tempdir().unwrap();
+    let args = [
+        "ablate",
+        "--env",
+        "vehicle-dlc",
+        "--what",
+        "nets",
+        "--seeds",
+        "1",
+        "--levels",
+        "0,0.2",
+        "--steps",
+        "1100",
+        "--eval-episodes",
+        "2",
+        "--jobs",
+        "2",
+        "--quiet",
+        "--out",
+        "out",
+    ];
+    let o = smode(&args, tmp.path());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let last = stdout.lines().last().unwrap_or_default();
+    assert!(
+        last.starts_with("ablation nets on vehicle-dlc (8 runs, 2 jobs) finished in ")
+            && last.contains("s -> "),
+        "the wall time is the last line: {stdout}"
+    );
+    let dir = tmp.path().join("out/ablation-vehicle-dlc-nets");
+
+    let mut r = csv::Reader::from_path(dir.join("ablation.csv")).unwrap();
+    assert_eq!(
+        r.headers().unwrap().iter().collect::<Vec<_>>(),
+        ["variant", "noise", "seed", "tar", "fluctuation"]
+    );
+    let rows: Vec<csv::StringRecord> = r.records().map(|x| x.unwrap()).collect();
+    assert_eq!(rows.len(), 4 * 2);
+    for v in ["mlp", "smode", "lipsnet", "ltc"] {
+        for level in ["0", "0.2"] {
+            let n = rows.iter().filter(|r| &r[0] == v && &r[1] == level).count();
+            assert_eq!(n, 1, "{v} at {level}");
+        }
+        // Each variant really trained its own network.
+        let cfg =
+            std::fs::read_to_string(dir.join(format!("runs/{v}-noise0.2-s0/config.yaml"))).unwrap();
+        assert!(cfg.contains(&format!("net: {v}\n")), "{v}: {cfg}");
+        assert!(cfg.contains("algo: infadp"), "{v}: {cfg}");
+    }
+    for row in &rows {
+        let tar: f64 = row[3].parse().unwrap();
+        let fl: f64 = row[4].parse().unwrap();
+        assert!(
+            tar.is_finite() && tar <= 0.0,
+            "tracking returns are <= 0: {tar}"
+        );
+        assert!(fl.is_finite() && fl >= 0.0);
+    }
+
+    // MPC: one row per seed, noise-free, in its own file.
+    let mut r = csv::Reader::from_path(dir.join("mpc.csv")).unwrap();
+    let mpc: Vec<csv::StringRecord> = r.records().map(|x| x.unwrap()).collect();
+    assert_eq!(mpc.len(), 1);
+    assert_eq!((&mpc[0][0], &mpc[0][1], &mpc[0][2]), ("mpc", "0", "0"));
+    let mpc_tar: f64 = mpc[0][3].parse().unwrap();
+    assert!(mpc_tar.is_finite() && mpc_tar <= 0.0);
+
+    let summary = std::fs::read_to_string(dir.join("summary.md")).unwrap();
+    let table: Vec<&str> = summary
+        .lines()
+        .filter(|l| l.starts_with("| ") && !l.starts_with("| variant"))
+        .collect();
+    assert_eq!(table.len(), 4 * 2 + 1, "{summary}");
+    assert!(
+        table[8].starts_with("| mpc | none (true state) | "),
+        "{summary}"
+    );
+    assert!(
+        summary.contains(&format!(
+            "MPC baseline (noise-free): TAR {mpc_tar:.3} ± 0.000"
+        )),
+        "{summary}"
+    );
+    let change = summary
+        .lines()
+        .find(|l| l.starts_with("SmODE vs MLP fluctuation: "))
+        .unwrap_or_else(|| panic!("no fluctuation line: {summary}"));
+    assert!(
+        change.contains("% at 0, ") && change.contains("% at 0.2 "),
+        "{change}"
+    );
+
+    assert_eq!(png_size(&dir.join("ablation.png")), (1280, 480));
+
+    // Resume: the runs and the MPC baseline are both kept.
+    let stamp = |p: &Path| std::fs::metadata(p).unwrap().modified().unwrap();
+    let run = dir.join("runs/ltc-noise0.2-s0/result.csv");
+    let base = dir.join("mpc/s0.csv");
+    let before = (stamp(&run), stamp(&base));
+    let o = smode(&args, tmp.path());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        (stamp(&run), stamp(&base)),
+        before,
+        "finished work was redone"
+    );
+}
+
 #[test]
 fn bad_ablation_requests_fail_cleanly() {
     let tmp = tempfile::tempdir().unwrap();
+    let table1 = format!(
+        "{}/scenarios/table1-vehicle.yaml",
+        env!("CARGO_MANIFEST_DIR")
+    );
     for (args, expect) in [
         (
             vec!["ablate", "--what", "dropout"],
@@ -114,6 +242,39 @@ fn bad_ablation_requests_fail_cleanly() {
         (vec!["ablate", "--levels=-0.1"], "levels"),
         (vec!["ablate", "--jobs", "0"], "--jobs"),
         (vec!["ablate", "--config", "nope.yaml"], "nope.yaml"),
+        // The Table 1 grid is for networks on vehicle-dlc only, and is named by --what.
+        (
+            vec!["ablate", "--env", "vehicle-dlc"],
+            "no built-in ablation grid for vehicle-dlc --what regularisers; vehicle-dlc has --what nets",
+        ),
+        (
+            vec!["ablate", "--what", "regularisers", "--config", &table1],
+            "is a grid for --what nets, not regularisers",
+        ),
+        (
+            vec!["ablate", "--env", "lqr", "--config", &table1],
+            "is a grid for --env vehicle-dlc, not lqr",
+        ),
+        (
+            vec!["ablate", "--env", "lqr", "--what", "nets"],
+            "lqr has --what regularisers, spectral-norm",
+        ),
+        (
+            vec![
+                "ablate",
+                "--env",
+                "vehicle-dlc",
+                "--what",
+                "nets",
+                "--variants",
+                "mlp,gru",
+            ],
+            "command line: variants: 'gru' is not a variant of --what nets (valid: mlp, smode, lipsnet, ltc)",
+        ),
+        (
+            vec!["ablate", "--what", "spectral-norm", "--variants", "mlp"],
+            "'mlp' is not a variant of --what spectral-norm",
+        ),
     ] {
         let o = smode(&args, tmp.path());
         let err = String::from_utf8_lossy(&o.stderr);

@@ -2,7 +2,9 @@
 
 use candle_core::{DType, Device, Tensor, Var};
 use rand::{Rng, SeedableRng};
-use smode::nets::kernels::{gelu, synaptic_drive, synaptic_drive_reference};
+use smode::nets::kernels::{
+    gelu, reversal_drive, reversal_drive_reference, synaptic_drive, synaptic_drive_reference,
+};
 
 fn rand_t(rng: &mut rand_chacha::ChaCha12Rng, shape: &[usize], lo: f32, hi: f32) -> Tensor {
     let n: usize = shape.iter().product();
@@ -154,4 +156,94 @@ fn gelu_matches_candle_gelu_erf_f64_and_strided_input() {
     let t = xt.t().unwrap();
     assert!(!t.is_contiguous());
     close(&gelu(&t).unwrap(), &t.gelu_erf().unwrap(), "strided gelu");
+}
+
+#[test]
+fn reversal_drive_matches_plain_ops() {
+    let mut rng = rand_chacha::ChaCha12Rng::seed_from_u64(4);
+    for (b, n_pre, n_post) in [(1, 1, 1), (5, 7, 3), (33, 64, 12), (3, 12, 12)] {
+        let x = Var::from_tensor(&rand_t(&mut rng, &[b, n_pre], -2.0, 2.0)).unwrap();
+        let gamma = rand_t(&mut rng, &[n_pre, n_post], 3.0, 8.0);
+        let mu = rand_t(&mut rng, &[n_pre, n_post], 0.3, 0.8);
+        let w = rand_t(&mut rng, &[n_pre, n_post], 0.001, 1.3);
+        let e = rand_t(&mut rng, &[n_pre, n_post], -1.0, 1.0);
+        let p = Var::from_tensor(&Tensor::stack(&[&gamma, &mu, &w, &e], 0).unwrap()).unwrap();
+        let mix = rand_t(&mut rng, &[b, 2 * n_post], -1.0, 1.0);
+        let fused = reversal_drive(x.as_tensor(), p.as_tensor()).unwrap();
+        let plain = reversal_drive_reference(x.as_tensor(), p.as_tensor()).unwrap();
+        close(&fused, &plain, "value");
+        let gf = (fused * &mix)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .backward()
+            .unwrap();
+        let gp = (plain * &mix)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .backward()
+            .unwrap();
+        for (v, what) in [(&x, "grad x"), (&p, "grad params")] {
+            close(
+                gf.get(v.as_tensor()).unwrap(),
+                gp.get(v.as_tensor()).unwrap(),
+                what,
+            );
+        }
+    }
+}
+
+/// The LTC actor with the fused synapse kernel against its plain candle ops: outputs, state and
+/// the gradients w.r.t. every parameter, the observation and the incoming state (f32, 1e-5).
+#[test]
+fn ltc_fused_matches_plain_ops() {
+    use candle_nn::VarMap;
+    use smode::nets::ltc::{Ltc, LtcConfig};
+    use smode::nets::{Actor, Head};
+    for (vi, implicit) in [true, false].into_iter().enumerate() {
+        let cfg = LtcConfig {
+            input_hidden: vec![16],
+            units: 9,
+            implicit_param_constraints: implicit,
+            ..Default::default()
+        };
+        let map = VarMap::new();
+        let vb = smode::params::seeded_var_builder(&map, 5 + vi as u64, DType::F32);
+        let mut net = Ltc::new(&cfg, 4, 3, Head::Gaussian, vb.pp("actor")).unwrap();
+        let mut rng = rand_chacha::ChaCha12Rng::seed_from_u64(6);
+        let obs = Var::from_tensor(&rand_t(&mut rng, &[7, 4], -2.0, 2.0)).unwrap();
+        let state = Var::from_tensor(&rand_t(&mut rng, &[7, 9], -0.8, 0.8)).unwrap();
+        let mix = rand_t(&mut rng, &[7, 6], -1.0, 1.0);
+        let mix_s = rand_t(&mut rng, &[7, 9], -1.0, 1.0);
+        let mut run = |fused: bool| {
+            net.set_fused(fused);
+            let out = net
+                .forward(obs.as_tensor(), Some(state.as_tensor()), true)
+                .unwrap();
+            let s = out.state.unwrap();
+            let loss = ((&out.params * &mix).unwrap().sum_all().unwrap()
+                + (&s * &mix_s).unwrap().sum_all().unwrap())
+            .unwrap();
+            let grads = loss.backward().unwrap();
+            let mut vars = smode::params::vars_with_prefix(&map, "");
+            vars.push(("obs".into(), obs.clone()));
+            vars.push(("state".into(), state.clone()));
+            let gs: Vec<(String, Tensor)> = vars
+                .into_iter()
+                .map(|(n, v)| {
+                    let g = grads.get(v.as_tensor()).cloned();
+                    (n, g.unwrap_or_else(|| v.as_tensor().zeros_like().unwrap()))
+                })
+                .collect();
+            (out.params, s, gs)
+        };
+        let (pf, sf, gf) = run(true);
+        let (pp, sp, gp) = run(false);
+        close(&pf, &pp, "ltc params");
+        close(&sf, &sp, "ltc state");
+        for ((n, a), (_, b)) in gf.iter().zip(&gp) {
+            close(a, b, &format!("ltc grad {n}"));
+        }
+    }
 }

@@ -407,3 +407,28 @@ fn num_envs_is_reproducible_and_counts_steps_exactly() {
     let config = std::fs::read_to_string(cwd.join("runs/a/config.yaml")).unwrap();
     assert!(config.contains("num_envs: 3"), "{config}");
 }
+
+/// A physics fault (here: an absurd velocity put into the simulator through a restored
+/// snapshot) ends the training episode, is counted, and the count survives save/restore.
+#[test]
+fn physics_faults_are_counted_by_the_training_envs() {
+    use smode::algos::collect::Envs;
+    let sc = smode::scenario::Scenario {
+        env: "hopper".into(),
+        ..Default::default()
+    };
+    let mut envs = Envs::new(&sc).unwrap();
+    let mut tensors = HashMap::new();
+    let mut state = envs.save(&mut tensors);
+    // Hopper: nq 6, nv 6; qvel starts at index 6 of the snapshot.
+    state["slots"][0]["snapshot"][6] = serde_json::json!(1e200);
+    envs.restore(&state, &tensors).unwrap();
+    let out = envs.step(&[vec![0.0; 3]], 1, false).unwrap();
+    assert!(out[0].terminated, "a fault ends the episode");
+    assert_eq!(envs.faults, 1);
+    assert_eq!(envs.episodes, 1);
+    let saved = envs.save(&mut tensors);
+    let mut again = Envs::new(&sc).unwrap();
+    again.restore(&saved, &tensors).unwrap();
+    assert_eq!(again.faults, 1);
+}

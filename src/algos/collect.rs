@@ -54,6 +54,8 @@ pub struct Envs {
     pub episodes: u64,
     /// Return of the last finished training episode (NaN before the first).
     pub last_return: f64,
+    /// Training steps that ended in a physics fault, over all environments.
+    pub faults: u64,
 }
 
 /// Seeds of environment `i`: environment 0 uses the run's streams themselves, so one
@@ -109,6 +111,7 @@ impl Envs {
             state_dim,
             episodes: 0,
             last_return: f64::NAN,
+            faults: 0,
         })
     }
 
@@ -155,13 +158,15 @@ impl Envs {
         k: usize,
         with_true_state: bool,
     ) -> Result<Vec<Transition>> {
-        let run = |slot: &mut Slot, action: &Vec<f64>| -> Result<(Transition, Option<f64>)> {
+        type Outcome = (Transition, Option<f64>, bool);
+        let run = |slot: &mut Slot, action: &Vec<f64>| -> Result<Outcome> {
             let true_state = if with_true_state {
                 slot.env.inner.true_state()
             } else {
                 Vec::new()
             };
             let step = slot.env.step(action)?;
+            let fault = step.fault;
             slot.ep_ret += step.reward;
             let mut finished = None;
             let obs = std::mem::replace(&mut slot.obs, step.obs.clone());
@@ -178,10 +183,10 @@ impl Envs {
                 next_obs: step.obs,
                 terminated: step.terminated,
             };
-            Ok((tr, finished))
+            Ok((tr, finished, fault))
         };
         let slots = &mut self.slots[..k];
-        let results: Vec<Result<(Transition, Option<f64>)>> = match &self.pool {
+        let results: Vec<Result<Outcome>> = match &self.pool {
             Some(pool) => pool.install(|| {
                 slots
                     .par_iter_mut()
@@ -198,7 +203,8 @@ impl Envs {
         let mut out = Vec::with_capacity(k);
         let mut ended = Vec::new();
         for (i, r) in results.into_iter().enumerate() {
-            let (tr, finished) = r?;
+            let (tr, finished, fault) = r?;
+            self.faults += u64::from(fault);
             if let Some(ret) = finished {
                 self.last_return = ret;
                 self.episodes += 1;
@@ -247,6 +253,7 @@ impl Envs {
             .collect();
         json!({
             "episodes": self.episodes,
+            "faults": self.faults,
             "last_return": finite_or_null(self.last_return),
             "slots": slots,
         })
@@ -282,6 +289,7 @@ impl Envs {
             );
         }
         self.episodes = v["episodes"].as_u64().ok_or_else(|| bad("envs.episodes"))?;
+        self.faults = v["faults"].as_u64().ok_or_else(|| bad("envs.faults"))?;
         self.last_return = v["last_return"].as_f64().unwrap_or(f64::NAN);
         self.state = tensors.get("loop.policy_state").cloned();
         Ok(())

@@ -59,7 +59,14 @@ pub struct ProgressLog {
 
 impl ProgressLog {
     fn header(metric_names: &[&str]) -> String {
-        let mut header = vec!["step", "wall_s", "updates", "episodes", "train_return"];
+        let mut header = vec![
+            "step",
+            "wall_s",
+            "updates",
+            "episodes",
+            "physics_faults",
+            "train_return",
+        ];
         header.extend_from_slice(metric_names);
         header.extend_from_slice(&[
             "eval_tar",
@@ -145,6 +152,8 @@ pub struct Counters {
     pub step: u64,
     pub updates: u64,
     pub episodes: u64,
+    /// Training steps that ended in a physics fault so far.
+    pub faults: u64,
     /// Return of the last finished training episode (NaN before the first).
     pub last_return: f64,
 }
@@ -242,6 +251,7 @@ impl Recorder {
             format!("{:.3}", self.start.elapsed().as_secs_f64()),
             c.updates.to_string(),
             c.episodes.to_string(),
+            c.faults.to_string(),
             fmt(c.last_return),
         ];
         row.extend(metrics.iter().map(|v| fmt(*v)));
@@ -523,6 +533,7 @@ pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<Trai
                 step: t,
                 updates,
                 episodes: envs.episodes,
+                faults: envs.faults,
                 last_return: envs.last_return,
             };
             let tensors = agent.tensors()?;

@@ -149,6 +149,7 @@ impl Env for Lqr {
             reward,
             terminated,
             truncated: !terminated && self.t >= self.cfg.max_steps,
+            fault: false,
         })
     }
 

@@ -19,6 +19,9 @@ pub struct Step {
     pub reward: f64,
     pub terminated: bool,
     pub truncated: bool,
+    /// The step ended in a physics fault (MuJoCo: NaN/inf state or a solver warning); the
+    /// episode is `terminated` there and training counts it (`physics_faults` in progress.csv).
+    pub fault: bool,
 }
 
 /// A task. `true_state` is the full simulator state (never noisy); model-based algorithms

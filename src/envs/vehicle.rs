@@ -455,6 +455,7 @@ impl Env for Vehicle {
             reward,
             terminated,
             truncated: !terminated && self.steps >= self.cfg.max_steps,
+            fault: false,
         })
     }
 

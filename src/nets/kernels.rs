@@ -287,6 +287,7 @@ fn exp_f32(x: f32) -> f32 {
 /// Stegun 7.1.26 (|error| ≤ 1.5e-7 in erf): erf(z) = 1 − t·P(t)·e^{−z²}, t = 1/(1 + p·z), z ≥ 0,
 /// with z = |x|/√2, so e^{−z²} is φ's exponential too and one exp serves both.
 #[inline(always)]
+#[allow(clippy::excessive_precision)] // the published coefficients, as printed
 fn normal_cdf_pdf_f32(x: f32) -> (f32, f32) {
     const P: f32 = 0.327_591_1;
     const A1: f32 = 0.254_829_592;
@@ -303,6 +304,31 @@ fn normal_cdf_pdf_f32(x: f32) -> (f32, f32) {
     let q = 0.5 * poly * e;
     let cdf = if x < 0.0 { q } else { 1.0 - q };
     (cdf, e * INV_SQRT_2PI)
+}
+
+/// softplus in f32 without libm: max(x, 0) + ln(1 + u), u = e^{−|x|} ∈ (0, 1]. With
+/// s = u/(2 + u) ∈ (0, 1/3], ln(1 + u) = 2·atanh(s) = 2(s + s³/3 + s⁵/5 + …); eight terms leave
+/// a truncation below 5e-9 relative, and the form is exact for small u (no 1 + u rounding).
+#[inline(always)]
+fn softplus_f32(x: f32) -> f32 {
+    let u = exp_f32(-x.abs());
+    let s = u / (2.0 + u);
+    let s2 = s * s;
+    let series = 1.0
+        + s2 * (1.0 / 3.0
+            + s2 * (1.0 / 5.0
+                + s2 * (1.0 / 7.0
+                    + s2 * (1.0 / 9.0 + s2 * (1.0 / 11.0 + s2 * (1.0 / 13.0 + s2 / 15.0))))));
+    x.max(0.0) + 2.0 * s * series
+}
+
+multiversion! {
+    /// y = softplus(x)
+    fn softplus_f32_slice(x: &[f32], y: &mut [f32]) {
+        for (o, &v) in y.iter_mut().zip(x) {
+            *o = softplus_f32(v);
+        }
+    }
 }
 
 multiversion! {
@@ -555,9 +581,10 @@ trait Real:
     const ZERO: Self;
     const ONE: Self;
     fn of(v: f64) -> Self;
-    fn exp(self) -> Self;
-    fn ln(self) -> Self;
-    fn abs(self) -> Self;
+    /// ln(1 + e^{−|x|}) + max(x, 0) and 1/(1 + e^{−x}), inlined so that loops over them vectorise
+    fn softplus(self) -> Self;
+    fn sigmoid(self) -> Self;
+    fn softplus_slice(x: &[Self]) -> Vec<Self>;
     fn sigmoid_inplace(s: &mut [Self]);
     /// g ← tanh(h)
     fn tanh_slice(h: &[Self], g: &mut [Self]);
@@ -569,14 +596,18 @@ impl Real for f32 {
     fn of(v: f64) -> Self {
         v as f32
     }
-    fn exp(self) -> Self {
-        f32::exp(self)
+    #[inline(always)]
+    fn softplus(self) -> Self {
+        softplus_f32(self)
     }
-    fn ln(self) -> Self {
-        f32::ln(self)
+    #[inline(always)]
+    fn sigmoid(self) -> Self {
+        1.0 / (1.0 + exp_f32(-self))
     }
-    fn abs(self) -> Self {
-        f32::abs(self)
+    fn softplus_slice(x: &[Self]) -> Vec<Self> {
+        let mut y = vec![0.0; x.len()];
+        softplus_f32_slice(x, &mut y);
+        y
     }
     fn sigmoid_inplace(s: &mut [Self]) {
         sigmoid_inplace_f32(s)
@@ -597,14 +628,15 @@ impl Real for f64 {
     fn of(v: f64) -> Self {
         v
     }
-    fn exp(self) -> Self {
-        f64::exp(self)
+    fn softplus(self) -> Self {
+        let relu = if self > 0.0 { self } else { 0.0 };
+        relu + (1.0 + (-f64::abs(self)).exp()).ln()
     }
-    fn ln(self) -> Self {
-        f64::ln(self)
+    fn sigmoid(self) -> Self {
+        1.0 / (1.0 + (-self).exp())
     }
-    fn abs(self) -> Self {
-        f64::abs(self)
+    fn softplus_slice(x: &[Self]) -> Vec<Self> {
+        x.iter().map(|&v| v.softplus()).collect()
     }
     #[inline(always)]
     fn sigmoid_inplace(s: &mut [Self]) {
@@ -621,13 +653,14 @@ impl Real for f64 {
 }
 
 /// max(x, 0) + ln(1 + e^{−|x|}), the same form as `layers::softplus`.
+#[inline(always)]
 fn softplus_s<T: Real>(x: T) -> T {
-    let relu = if x > T::ZERO { x } else { T::ZERO };
-    relu + (T::ONE + (-x.abs()).exp()).ln()
+    x.softplus()
 }
 
+#[inline(always)]
 fn sigmoid_s<T: Real>(x: T) -> T {
-    T::ONE / (T::ONE + (-x).exp())
+    x.sigmoid()
 }
 
 /// Σ a_i b_i with 8 independent partial sums, so the loop vectorises without reassociation.
@@ -678,6 +711,7 @@ struct LayerEff<'a, T> {
     inv_cm: Vec<T>,
 }
 
+#[inline(always)]
 fn layer_effs<'a, T: Real>(p: &'a [T], spec: &OdeSpec) -> Vec<LayerEff<'a, T>> {
     let mut off = 0;
     let eps = T::of(EPS_ODE);
@@ -714,11 +748,7 @@ fn layer_effs<'a, T: Real>(p: &'a [T], spec: &OdeSpec) -> Vec<LayerEff<'a, T>> {
                 off: start,
                 gamma: transpose(gamma, np, nq),
                 mu: transpose(mu, np, nq),
-                w: transpose(
-                    &w_raw.iter().map(|&v| softplus_s(v)).collect::<Vec<_>>(),
-                    np,
-                    nq,
-                ),
+                w: transpose(&T::softplus_slice(w_raw), np, nq),
                 w_raw,
                 wh,
                 bh,
@@ -736,10 +766,16 @@ fn layer_effs<'a, T: Real>(p: &'a [T], spec: &OdeSpec) -> Vec<LayerEff<'a, T>> {
 }
 
 /// [rows, cols] row-major → [cols, rows].
-fn transpose<T: Copy>(a: &[T], rows: usize, cols: usize) -> Vec<T> {
-    (0..cols * rows)
-        .map(|k| a[(k % rows) * cols + k / rows])
-        .collect()
+#[inline(always)]
+fn transpose<T: Real>(a: &[T], rows: usize, cols: usize) -> Vec<T> {
+    let mut out = vec![T::ZERO; rows * cols];
+    for j in 0..rows {
+        let row = &a[j * cols..(j + 1) * cols];
+        for i in 0..cols {
+            out[i * rows + j] = row[i];
+        }
+    }
+    out
 }
 
 /// ε of the denominator (the same as `smode::EPS`, ncps' epsilon).
@@ -957,8 +993,8 @@ fn ode_sample<T: Real>(
         for k in 0..spec.unfolds {
             // Layers l > 0 read layer l − 1's state from before this unfold: evaluate their
             // presynaptic terms before any layer moves.
-            for l in 1..n_l {
-                tr.pre_terms_from_prev(&es[l], l, k);
+            for (l, e) in es.iter().enumerate().skip(1) {
+                tr.pre_terms_from_prev(e, l, k);
             }
             for l in 0..n_l {
                 let slot = if spec.varying(l) { k } else { 0 };
@@ -1199,6 +1235,7 @@ fn ode_bwd<T: Real>(
 
 /// Chain the effective-parameter gradients back to the raw parameters (softplus' = σ) and write
 /// them in the flat layout.
+#[inline(always)]
 fn finish_grads<T: Real>(e: &LayerEff<T>, gr: &LayerGrad<T>, spec: &OdeSpec, gp: &mut [T]) {
     let (m, nq) = (e.np * e.nq, e.nq);
     let mut off = e.off;
@@ -1362,5 +1399,243 @@ impl CustomOp3 for SmodeOde {
             d => candle_core::bail!("smode_ode: unsupported dtype {d:?}"),
         };
         Ok((Some(gf), Some(gs), Some(gp)))
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// LTC: both synaptic sums of a layer of sigmoid synapses in one pass
+// ---------------------------------------------------------------------------------------------
+
+/// num_bi = Σ_j A_bji E_ji and den_bi = Σ_j A_bji with A_bji = w_ji σ(γ_ji (x_bj − μ_ji)): the
+/// two sums of the LTC update (ncps `LTCCell`: the sensory synapses once per call, the recurrent
+/// ones every unfold), without the [B, n_pre, n_post] tensor of conductances. `packed` =
+/// stack([γ, μ, w, E]) of shape [4, n_pre, n_post] (w already made positive by the caller).
+/// Returns [B, 2·n_post] = [num | den].
+pub fn reversal_drive(x: &Tensor, packed: &Tensor) -> Result<Tensor> {
+    x.contiguous()?.apply_op2(&packed.contiguous()?, RevDrive)
+}
+
+/// The same with plain candle ops (the reference the fused kernel is tested against).
+pub fn reversal_drive_reference(x: &Tensor, packed: &Tensor) -> Result<Tensor> {
+    let (gamma, mu, w, e) = (
+        packed.get(0)?,
+        packed.get(1)?,
+        packed.get(2)?,
+        packed.get(3)?,
+    );
+    let z = x.unsqueeze(2)?.broadcast_sub(&mu)?.broadcast_mul(&gamma)?;
+    let a = candle_nn::ops::sigmoid(&z)?.broadcast_mul(&w)?;
+    Tensor::cat(&[a.broadcast_mul(&e)?.sum(1)?, a.sum(1)?], 1)
+}
+
+struct RevDrive;
+struct RevDriveGrad;
+
+fn rev_dims(l1: &Layout, l2: &Layout) -> Result<(usize, usize, usize)> {
+    let (b, n_pre) = l1.shape().dims2()?;
+    let (four, n_pre2, n_post) = l2.shape().dims3()?;
+    if four != 4 || n_pre2 != n_pre {
+        candle_core::bail!(
+            "reversal_drive: x {:?} and params {:?} do not match",
+            l1.shape(),
+            l2.shape()
+        );
+    }
+    Ok((b, n_pre, n_post))
+}
+
+/// [γ, μ, w, E] each transposed to [n_post, n_pre] (inner loops over the presynaptic index).
+#[inline(always)]
+fn rev_params<T: Real>(p: &[T], n_pre: usize, n_post: usize) -> [Vec<T>; 4] {
+    let m = n_pre * n_post;
+    std::array::from_fn(|k| transpose(&p[k * m..(k + 1) * m], n_pre, n_post))
+}
+
+#[inline(always)]
+fn rev_fwd<T: Real>(x: &[T], p: &[T], b: usize, n_pre: usize, n_post: usize) -> Vec<T> {
+    let [g, mu, w, e] = rev_params(p, n_pre, n_post);
+    let mut out = vec![T::ZERO; b * 2 * n_post];
+    let mut sig = vec![T::ZERO; n_pre * n_post];
+    for bi in 0..b {
+        let xb = &x[bi * n_pre..(bi + 1) * n_pre];
+        for i in 0..n_post {
+            let r = i * n_pre..(i + 1) * n_pre;
+            let (z, ga, m_) = (&mut sig[r.clone()], &g[r.clone()], &mu[r]);
+            for j in 0..n_pre {
+                z[j] = ga[j] * (xb[j] - m_[j]);
+            }
+        }
+        T::sigmoid_inplace(&mut sig);
+        let o = &mut out[bi * 2 * n_post..(bi + 1) * 2 * n_post];
+        for i in 0..n_post {
+            let r = i * n_pre..(i + 1) * n_pre;
+            let (sg, wv, ev) = (&sig[r.clone()], &w[r.clone()], &e[r]);
+            let (mut num, mut den) = ([T::ZERO; 8], [T::ZERO; 8]);
+            for j in 0..n_pre {
+                let a = wv[j] * sg[j];
+                num[j % 8] += a * ev[j];
+                den[j % 8] += a;
+            }
+            let (mut sn, mut sd) = (T::ZERO, T::ZERO);
+            for k in 0..8 {
+                sn += num[k];
+                sd += den[k];
+            }
+            o[i] = sn;
+            o[n_post + i] = sd;
+        }
+    }
+    out
+}
+
+/// Gradients for the output adjoint [B, 2·n_post]: [gx (B·n_pre) | gγ | gμ | gw | gE].
+#[inline(always)]
+fn rev_bwd<T: Real>(x: &[T], p: &[T], go: &[T], b: usize, n_pre: usize, n_post: usize) -> Vec<T> {
+    let m = n_pre * n_post;
+    let [g, mu, w, e] = rev_params(p, n_pre, n_post);
+    let mut gx = vec![T::ZERO; b * n_pre];
+    let mut gp: [Vec<T>; 4] = std::array::from_fn(|_| vec![T::ZERO; m]);
+    let mut sig = vec![T::ZERO; m];
+    for bi in 0..b {
+        let xb = &x[bi * n_pre..(bi + 1) * n_pre];
+        for i in 0..n_post {
+            let r = i * n_pre..(i + 1) * n_pre;
+            let (z, ga, m_) = (&mut sig[r.clone()], &g[r.clone()], &mu[r]);
+            for j in 0..n_pre {
+                z[j] = ga[j] * (xb[j] - m_[j]);
+            }
+        }
+        T::sigmoid_inplace(&mut sig);
+        let gob = &go[bi * 2 * n_post..(bi + 1) * 2 * n_post];
+        let gxb = &mut gx[bi * n_pre..(bi + 1) * n_pre];
+        let [ggam, gmu, gw, ge] = &mut gp;
+        for i in 0..n_post {
+            let (gn, gd) = (gob[i], gob[n_post + i]);
+            let r = i * n_pre..(i + 1) * n_pre;
+            let (sg, ga, m_, wv, ev) = (
+                &sig[r.clone()],
+                &g[r.clone()],
+                &mu[r.clone()],
+                &w[r.clone()],
+                &e[r.clone()],
+            );
+            let (ggam, gmu, gw, ge) = (
+                &mut ggam[r.clone()],
+                &mut gmu[r.clone()],
+                &mut gw[r.clone()],
+                &mut ge[r],
+            );
+            for j in 0..n_pre {
+                let sv = sg[j];
+                // ∂/∂A of (gn·Σ A E + gd·Σ A), A = w σ(z)
+                let da = gn * ev[j] + gd;
+                gw[j] += da * sv;
+                ge[j] += gn * wv[j] * sv;
+                let d = da * wv[j] * sv * (T::ONE - sv);
+                ggam[j] += d * (xb[j] - m_[j]);
+                gmu[j] -= d * ga[j];
+                gxb[j] += d * ga[j];
+            }
+        }
+    }
+    let mut out = gx;
+    for v in &gp {
+        out.extend(transpose(v, n_post, n_pre));
+    }
+    out
+}
+
+dispatch_wide!(fn rev_fwd_wide<T>(x: &[T], p: &[T], b: usize, n_pre: usize, n_post: usize) -> Vec<T> = rev_fwd);
+dispatch_wide!(fn rev_bwd_wide<T>(x: &[T], p: &[T], go: &[T], b: usize, n_pre: usize, n_post: usize) -> Vec<T> = rev_bwd);
+
+impl CustomOp2 for RevDrive {
+    fn name(&self) -> &'static str {
+        "reversal-drive"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let (b, n_pre, n_post) = rev_dims(l1, l2)?;
+        let c = |s, l| contiguous(s, l, "reversal_drive");
+        let out = match (s1, s2) {
+            (CpuStorage::F32(x), CpuStorage::F32(p)) => {
+                CpuStorage::F32(rev_fwd_wide(c(x, l1)?, c(p, l2)?, b, n_pre, n_post))
+            }
+            (CpuStorage::F64(x), CpuStorage::F64(p)) => {
+                let c = |s, l| contiguous(s, l, "reversal_drive");
+                CpuStorage::F64(rev_fwd_wide(c(x, l1)?, c(p, l2)?, b, n_pre, n_post))
+            }
+            _ => candle_core::bail!("reversal_drive supports f32 and f64 of one dtype"),
+        };
+        Ok((out, Shape::from((b, 2 * n_post))))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        p: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>)> {
+        let (b, n_pre) = x.dims2()?;
+        let (_, _, n_post) = p.dims3()?;
+        let flat = x.apply_op3_no_bwd(p, &grad.contiguous()?, &RevDriveGrad)?;
+        let gx = flat.narrow(0, 0, b * n_pre)?.reshape((b, n_pre))?;
+        let gp = flat
+            .narrow(0, b * n_pre, 4 * n_pre * n_post)?
+            .reshape((4, n_pre, n_post))?;
+        Ok((Some(gx), Some(gp)))
+    }
+}
+
+impl CustomOp3 for RevDriveGrad {
+    fn name(&self) -> &'static str {
+        "reversal-drive-grad"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let (b, n_pre, n_post) = rev_dims(l1, l2)?;
+        if l3.shape().dims() != [b, 2 * n_post] {
+            candle_core::bail!("reversal_drive grad: bad shape {:?}", l3.shape());
+        }
+        let out = match (s1, s2, s3) {
+            (CpuStorage::F32(x), CpuStorage::F32(p), CpuStorage::F32(g)) => {
+                let c = |s, l| contiguous(s, l, "reversal_drive");
+                CpuStorage::F32(rev_bwd_wide(
+                    c(x, l1)?,
+                    c(p, l2)?,
+                    c(g, l3)?,
+                    b,
+                    n_pre,
+                    n_post,
+                ))
+            }
+            (CpuStorage::F64(x), CpuStorage::F64(p), CpuStorage::F64(g)) => {
+                let c = |s, l| contiguous(s, l, "reversal_drive");
+                CpuStorage::F64(rev_bwd_wide(
+                    c(x, l1)?,
+                    c(p, l2)?,
+                    c(g, l3)?,
+                    b,
+                    n_pre,
+                    n_post,
+                ))
+            }
+            _ => candle_core::bail!("reversal_drive supports f32 and f64 of one dtype"),
+        };
+        Ok((out, Shape::from(b * n_pre + 4 * n_pre * n_post)))
     }
 }

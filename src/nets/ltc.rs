@@ -47,6 +47,7 @@ use candle_core::{D, Module, Tensor, Var};
 use candle_nn::{Init, VarBuilder};
 use serde::{Deserialize, Serialize};
 
+use super::kernels::{fused_enabled, reversal_drive};
 use super::layers::{Activation, linear, softplus};
 use super::{Actor, Head};
 
@@ -169,6 +170,8 @@ pub struct LtcCell {
     unfolds: usize,
     elapsed_time: f64,
     implicit: bool,
+    /// Both synaptic sums through the fused kernel (default) or as plain candle ops.
+    fused: bool,
 }
 
 impl LtcCell {
@@ -225,6 +228,7 @@ impl LtcCell {
             unfolds,
             elapsed_time,
             implicit: implicit_param_constraints,
+            fused: fused_enabled(),
         })
     }
 
@@ -234,6 +238,12 @@ impl LtcCell {
 
     pub fn motor_size(&self) -> usize {
         self.motor
+    }
+
+    /// Use the fused synapse kernel (true, the default unless `SMODE_PLAIN_KERNELS=1`) or the
+    /// plain candle ops (false); the same function either way.
+    pub fn set_fused(&mut self, fused: bool) {
+        self.fused = fused;
     }
 
     fn pos(&self, x: &Tensor) -> candle_core::Result<Tensor> {
@@ -268,6 +278,9 @@ impl LtcCell {
         let inputs = inputs
             .broadcast_mul(&self.input_w)?
             .broadcast_add(&self.input_b)?;
+        if self.fused {
+            return self.forward_fused(&inputs, state);
+        }
         let a_s = Self::synapses(
             &inputs,
             &self.sensory_mu,
@@ -290,6 +303,49 @@ impl LtcCell {
             let num = (v.broadcast_mul(&cm_t)? + a.broadcast_mul(&self.erev)?.sum(1)?)?;
             let num = (num + &num_const)?;
             let den = (a.sum(1)? + &den_const)?;
+            v = num.div(&den)?;
+        }
+        let out = v
+            .narrow(D::Minus1, 0, self.motor)?
+            .broadcast_mul(&self.output_w)?
+            .broadcast_add(&self.output_b)?;
+        Ok((out, v))
+    }
+}
+
+impl LtcCell {
+    /// `forward` with each synapse layer's Σ A·E and Σ A from one fused kernel (no
+    /// [B, src, dest] conductance tensor); `inputs` already mapped.
+    fn forward_fused(
+        &self,
+        inputs: &Tensor,
+        state: &Tensor,
+    ) -> candle_core::Result<(Tensor, Tensor)> {
+        let u = self.units;
+        let packed_s = Tensor::stack(
+            &[
+                &self.sensory_sigma,
+                &self.sensory_mu,
+                &self.pos(&self.sensory_w)?,
+                &self.sensory_erev,
+            ],
+            0,
+        )?;
+        let nd_s = reversal_drive(inputs, &packed_s)?;
+        let cm_t = (self.pos(&self.cm)? * (self.unfolds as f64 / self.elapsed_time))?;
+        let gleak = self.pos(&self.gleak)?;
+        // Loop invariants, as the plain path: numerator and denominator terms without the
+        // recurrent synapses.
+        let num_const = nd_s
+            .narrow(1, 0, u)?
+            .broadcast_add(&(&gleak * &self.vleak)?)?;
+        let den_const = (nd_s.narrow(1, u, u)?.broadcast_add(&(&cm_t + &gleak)?)? + EPS)?;
+        let packed = Tensor::stack(&[&self.sigma, &self.mu, &self.pos(&self.w)?, &self.erev], 0)?;
+        let mut v = state.clone();
+        for _ in 0..self.unfolds {
+            let nd = reversal_drive(&v, &packed)?;
+            let num = ((v.broadcast_mul(&cm_t)? + nd.narrow(1, 0, u)?)? + &num_const)?;
+            let den = (nd.narrow(1, u, u)? + &den_const)?;
             v = num.div(&den)?;
         }
         let out = v
@@ -386,6 +442,11 @@ impl Ltc {
 
     pub fn cell(&self) -> &LtcCell {
         &self.cell
+    }
+
+    /// See [`LtcCell::set_fused`].
+    pub fn set_fused(&mut self, fused: bool) {
+        self.cell.set_fused(fused);
     }
 
     /// Output of the input MLP (what enters the cell) for a batch of observations.

@@ -261,6 +261,7 @@ impl MjEnv {
             reward,
             terminated,
             truncated: self.t >= self.task.max_steps(),
+            fault,
         })
     }
 

@@ -1,0 +1,59 @@
+# Ant-v3 (the paper's version; smode runs Gymnasium Ant-v5) trained with DSAC-T: the built-in
+# defaults of `smode train --env ant` (embedded in the binary; a --scenario file or --set
+# overrides them). Paper App. E: Table 10 (DSAC hyperparameters, one table for every MuJoCo task,
+# so everything here but nets.smode.neurons, lambda1 and lambda2 is walker2d-dsac.yaml's) and
+# Table 11 (Ant-v3: SmODE neurons [10, 8, 8], λ1 = 1e-5, λ2 = 1e-3). Table 10 does not say which
+# DSAC; this is DSAC-T as GOPS (dsact.py) and the DSAC-T repository implement it
+# (src/algos/dsac.rs). Ant's regularisers are Table 11's smallest, as printed there.
+env: ant
+net: smode
+algo: dsac
+seed: 0
+# "1 million training steps" (App. E; §4.1 gives 1 million as the MuJoCo average), read as
+# environment steps: with 8 interaction steps per iteration that is 125 000 gradient updates.
+steps: 1000000
+noise:
+  kind: gaussian
+  level: 0.0
+dsac:
+  gamma: 0.99
+  tau: 0.005
+  tau_b: 0.005            # GOPS: the running σ̄ rate defaults to τ
+  actor_lr: 1.0e-4
+  critic_lr: 1.0e-4
+  alpha_lr: 3.0e-4
+  initial_alpha: 0.27     # Table 10 (GOPS/DSAC-T code start at log α = 1, α = e)
+  auto_alpha: true
+  target_entropy: null    # −dim(A) = −8 (Table 10)
+  policy_delay: 2
+  critic_hidden: [256, 256, 256]
+  critic_activation: gelu
+  clip_sigmas: 3.0
+  eps: 0.1
+  target_noise_clip: 3.0
+  reward_scale: 1.0       # not stated in the paper; the DSAC-T repository uses 1 (GOPS' example 0.2)
+  batch_size: 256
+  buffer_size: 1000000
+  warmup_steps: 10000     # "buffer warm-up size", filled with the initial stochastic policy
+  random_steps: 0         # "initial random interaction steps"
+  env_steps_per_update: 8 # "interaction steps per iteration" 8, "network update times per iteration" 1
+nets:
+  smode:
+    input_hidden: [256, 256, 256]   # "hidden layers in input module"
+    input_activation: gelu
+    neurons: [10, 8, 8]             # Table 11, Ant-v3: [n1, act_dim, act_dim]
+    unfolds: 6
+    lambda1: 1.0e-5                 # Table 11
+    lambda2: 1.0e-3                 # Table 11
+  mlp:
+    hidden: [256, 256, 256]
+    activation: gelu
+  lipsnet:
+    hidden: [256, 256, 256]
+    activation: gelu
+  ltc:
+    input_hidden: [256, 256, 256]
+    input_activation: gelu
+eval:
+  interval: 20000         # GOPS: every 2500 iterations = 20 000 env steps at 8 steps per iteration
+  episodes: 10
