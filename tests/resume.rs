@@ -413,6 +413,13 @@ fn num_envs_is_reproducible_and_counts_steps_exactly() {
 #[test]
 fn physics_faults_are_counted_by_the_training_envs() {
     use smode::algos::collect::Envs;
+    // As the binary does: MuJoCo would otherwise append its warning to MUJOCO_LOG.TXT in the
+    // working directory (the repository, under cargo test).
+    // SAFETY: MuJoCo's logger is configured before this test's simulator steps.
+    unsafe {
+        use mujoco_rs::prelude::{log_config, set_log_config};
+        set_log_config(log_config().with_logto_file(false));
+    }
     let sc = smode::scenario::Scenario {
         env: "hopper".into(),
         ..Default::default()
