@@ -9,6 +9,8 @@ env: vehicle-dlc
 what: nets               # this grid is for --what nets only
 variants: []             # all four: mlp, smode, lipsnet, ltc
 noise_kind: gaussian     # §4.2: "Gaussian noise is the noise type used"
+# Standard deviations: the paper says "variance", but GOPS, which ran it, passes the level as the
+# normal's std (docs/metrics.md).
 levels: [0.0, 0.05, 0.1, 0.2]
 seeds: 5                 # "mean ± standard deviation of five independent environmental seeds"
 # Table 8 gives no budget. 200 000 environment steps (25 000 INFADP iterations of 8 steps) is
