@@ -3,6 +3,7 @@
 //!   update_ms dsac <net> <obs>x<act> <median>
 //! Walker2d sizes (obs 17, act 6) and Humanoid sizes (obs 348, act 17).
 //! Run: cargo bench --bench update   (compare: python3 ../shared/bench/torch_update.py --threads 1)
+//! SMODE_BENCH_NETS=mlp,smode picks actors; SMODE_PLAIN_KERNELS=1 runs the plain candle ops.
 
 use std::time::Instant;
 
@@ -31,7 +32,11 @@ fn main() -> anyhow::Result<()> {
         nets.smode.neurons = neurons.to_vec();
         nets.lipsnet.hidden = vec![256, 256, 256];
         nets.ltc.input_hidden = vec![256, 256, 256];
+        let only = std::env::var("SMODE_BENCH_NETS").unwrap_or_default();
         for net in ["mlp", "smode", "lipsnet", "ltc"] {
+            if !only.is_empty() && !only.split(',').any(|n| n == net) {
+                continue;
+            }
             let cfg = DsacConfig::default();
             let mut agent = Dsac::new(&cfg, net, &nets, obs_dim, act_dim, 0, 1)?;
             let b = 256;

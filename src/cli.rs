@@ -41,6 +41,18 @@ pub enum Command {
     Fluctuation(FluctuationArgs),
     /// Replay an action sequence on a MuJoCo task from a given state; writes a per-step trace.
     Rollout(RolloutArgs),
+    /// Draw training curves (eval TAR and fluctuation against steps) of one or more runs.
+    Plot(PlotArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct PlotArgs {
+    /// Run directory (repeat to overlay several runs).
+    #[arg(long, required = true)]
+    pub run: Vec<PathBuf>,
+    /// Figure path (default: <run>/progress.png for one run; required for several).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]

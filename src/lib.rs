@@ -8,6 +8,7 @@ pub mod ablation;
 pub mod algos;
 pub mod checkpoint;
 pub mod control;
+pub mod curves;
 pub mod envs;
 pub mod error;
 pub mod fluctuation;

@@ -127,55 +127,12 @@ impl ProgressLog {
         self.plot()
     }
 
-    /// `progress.png` beside the CSV: evaluation TAR and fluctuation (mean ± std over the
-    /// evaluation episodes) against environment steps, redrawn at every evaluation.
+    /// `progress.png` beside the CSV, redrawn at every evaluation ([`crate::curves`]).
     fn plot(&self) -> Result<()> {
-        let header: Vec<&str> = self.rows[0].split(',').collect();
-        let col = |name: &str| header.iter().position(|h| *h == name);
-        let (Some(s), Some(tar), Some(tar_sd), Some(fl), Some(fl_sd)) = (
-            col("step"),
-            col("eval_tar"),
-            col("eval_tar_std"),
-            col("eval_fluctuation"),
-            col("eval_fluctuation_std"),
-        ) else {
-            return Ok(());
-        };
-        let num = |f: &[&str], i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok());
-        let mut pts = Vec::new();
-        for row in &self.rows[1..] {
-            let f: Vec<&str> = row.split(',').collect();
-            if let (Some(a), Some(b), Some(c), Some(d), Some(e)) = (
-                num(&f, s),
-                num(&f, tar),
-                num(&f, tar_sd),
-                num(&f, fl),
-                num(&f, fl_sd),
-            ) {
-                pts.push([a, b, c, d, e]);
-            }
-        }
-        let series = |label: &str, m: usize, sd: usize| crate::plot::Series {
-            label: label.into(),
-            x: pts.iter().map(|p| p[0]).collect(),
-            y: pts.iter().map(|p| p[m]).collect(),
-            band: Some(pts.iter().map(|p| (p[m] - p[sd], p[m] + p[sd])).collect()),
-        };
-        let panel = |title: &str, y: &str, s: crate::plot::Series| crate::plot::Panel {
-            title: title.into(),
-            x_label: "environment steps".into(),
-            y_label: y.into(),
-            series: vec![s],
-        };
-        let panels = [
-            panel("evaluation return", "TAR", series("eval TAR ± std", 1, 2)),
-            panel(
-                "action fluctuation",
-                "fluctuation ratio",
-                series("eval fluctuation ± std", 3, 4),
-            ),
-        ];
-        crate::plot::save_png(&self.path.with_file_name("progress.png"), &panels, 640, 420)
+        let text = self.rows.join("\n");
+        let origin = self.path.display().to_string();
+        let curve = crate::curves::parse("eval", &text, &origin)?;
+        crate::curves::draw(&[curve], &self.path.with_file_name("progress.png"))
     }
 }
 

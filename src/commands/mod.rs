@@ -3,6 +3,7 @@
 mod ablate;
 mod eval;
 mod fluctuation;
+mod plot;
 mod rollout;
 mod train;
 
@@ -17,5 +18,6 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Ablate(a) => ablate::run(&cli, a),
         Command::Fluctuation(a) => fluctuation::run(&cli, a),
         Command::Rollout(a) => rollout::run(&cli, a),
+        Command::Plot(a) => plot::run(&cli, a),
     }
 }

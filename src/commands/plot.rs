@@ -1,0 +1,40 @@
+use anyhow::{Context, Result, bail};
+
+use smode::rundir::PROGRESS_FILE;
+
+use crate::cli::{Cli, PlotArgs};
+
+pub fn run(cli: &Cli, a: &PlotArgs) -> Result<()> {
+    let out = match (&a.out, a.run.as_slice()) {
+        (Some(p), _) => p.clone(),
+        (None, [one]) => one.join("progress.png"),
+        (None, _) => bail!("--out FILE.png is required when overlaying several runs"),
+    };
+    // Every input is read and parsed before the figure is written.
+    let mut curves = Vec::new();
+    for dir in &a.run {
+        let csv = dir.join(PROGRESS_FILE);
+        if !csv.is_file() {
+            bail!(
+                "{} not found; pass --run <dir> of a training run",
+                csv.display()
+            );
+        }
+        let text = std::fs::read_to_string(&csv)
+            .with_context(|| format!("cannot read {}", csv.display()))?;
+        let label = dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| dir.display().to_string());
+        curves.push(smode::curves::parse(
+            &label,
+            &text,
+            &csv.display().to_string(),
+        )?);
+    }
+    smode::curves::draw(&curves, &out)?;
+    if !cli.quiet {
+        eprintln!("smode: wrote {}", out.display());
+    }
+    Ok(())
+}

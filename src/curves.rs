@@ -1,0 +1,86 @@
+//! Training curves: evaluation TAR and fluctuation (mean ± std over the evaluation episodes)
+//! against environment steps, read from `progress.csv`. Training redraws its run's
+//! `progress.png` at every evaluation; `smode plot` overlays several runs.
+
+use std::path::Path;
+
+use crate::plot::{Panel, Series, save_png};
+use crate::{Error, Result};
+
+/// One run's evaluation rows.
+pub struct Curve {
+    pub label: String,
+    /// [step, tar, tar_std, fluct, fluct_std] per evaluation row.
+    pub points: Vec<[f64; 5]>,
+}
+
+/// Parse `progress.csv` text (any algorithm's columns; found by name). `origin` names the file
+/// in errors.
+pub fn parse(label: &str, text: &str, origin: &str) -> Result<Curve> {
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let col = |name: &str| {
+        header.iter().position(|h| *h == name).ok_or_else(|| {
+            Error::config(format!(
+                "{origin} has no {name} column; it is not an smode progress.csv"
+            ))
+        })
+    };
+    let idx = [
+        col("step")?,
+        col("eval_tar")?,
+        col("eval_tar_std")?,
+        col("eval_fluctuation")?,
+        col("eval_fluctuation_std")?,
+    ];
+    let mut points = Vec::new();
+    for line in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        let mut p = [f64::NAN; 5];
+        for (k, &i) in idx.iter().enumerate() {
+            p[k] = f.get(i).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN);
+        }
+        if p.iter().all(|v| v.is_finite()) {
+            points.push(p);
+        }
+    }
+    Ok(Curve {
+        label: label.into(),
+        points,
+    })
+}
+
+/// Two panels (TAR, fluctuation), one line with a ±std band per curve.
+pub fn draw(curves: &[Curve], path: &Path) -> Result<()> {
+    let series = |m: usize| -> Vec<Series> {
+        curves
+            .iter()
+            .map(|c| Series {
+                label: c.label.clone(),
+                x: c.points.iter().map(|p| p[0]).collect(),
+                y: c.points.iter().map(|p| p[m]).collect(),
+                band: Some(
+                    c.points
+                        .iter()
+                        .map(|p| (p[m] - p[m + 1], p[m] + p[m + 1]))
+                        .collect(),
+                ),
+            })
+            .collect()
+    };
+    let panels = [
+        Panel {
+            title: "evaluation return (mean ± std)".into(),
+            x_label: "environment steps".into(),
+            y_label: "TAR".into(),
+            series: series(1),
+        },
+        Panel {
+            title: "action fluctuation (mean ± std)".into(),
+            x_label: "environment steps".into(),
+            y_label: "fluctuation ratio".into(),
+            series: series(3),
+        },
+    ];
+    save_png(path, &panels, 640, 420)
+}

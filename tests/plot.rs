@@ -1,0 +1,82 @@
+//! `smode plot` and the `progress.png` training writes.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn smode(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_smode"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("run smode")
+}
+
+fn png_size(path: &Path) -> (u32, u32) {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert_eq!(&bytes[1..4], b"PNG", "{} is not a PNG", path.display());
+    let be = |i: usize| u32::from_be_bytes(bytes[i..i + 4].try_into().unwrap());
+    (be(16), be(20))
+}
+
+#[test]
+fn training_draws_progress_png_and_plot_overlays_runs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cwd = tmp.path();
+    for (name, net) in [("a", "mlp"), ("b", "smode")] {
+        let o = smode(
+            &[
+                "--out",
+                "runs",
+                "--quiet",
+                "train",
+                "--env",
+                "lqr",
+                "--net",
+                net,
+                "--steps",
+                "600",
+                "--set",
+                "eval.interval=200",
+                "--set",
+                "eval.episodes=2",
+                "--name",
+                name,
+            ],
+            cwd,
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(
+            png_size(&cwd.join(format!("runs/{name}/progress.png"))),
+            (1280, 420)
+        );
+    }
+    let o = smode(
+        &[
+            "plot", "--run", "runs/a", "--run", "runs/b", "--out", "both.png",
+        ],
+        cwd,
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(png_size(&cwd.join("both.png")), (1280, 420));
+
+    // Several runs need --out; a missing run is one line and writes nothing.
+    for args in [
+        vec!["plot", "--run", "runs/a", "--run", "runs/b"],
+        vec![
+            "plot",
+            "--run",
+            "runs/a",
+            "--run",
+            "runs/nope",
+            "--out",
+            "x.png",
+        ],
+    ] {
+        let o = smode(&args, cwd);
+        let err = String::from_utf8_lossy(&o.stderr).trim().to_string();
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(!err.contains("panicked"));
+    }
+    assert!(!cwd.join("x.png").exists());
+}
