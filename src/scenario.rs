@@ -373,6 +373,15 @@ pub fn builtin_ablation(
             "scenarios/ablation-lqr.yaml",
             include_str!("../scenarios/ablation-lqr.yaml"),
         )),
+        // Paper Table 4: spectral normalisation on and off, Walker2d and Humanoid.
+        ("walker2d", What::SpectralNorm) => Some((
+            "scenarios/ablation-walker2d-sn.yaml",
+            include_str!("../scenarios/ablation-walker2d-sn.yaml"),
+        )),
+        ("humanoid", What::SpectralNorm) => Some((
+            "scenarios/ablation-humanoid-sn.yaml",
+            include_str!("../scenarios/ablation-humanoid-sn.yaml"),
+        )),
         // Paper §4.2 / Table 1: the four networks on the double lane change.
         ("vehicle-dlc", What::Nets) => Some((
             "scenarios/table1-vehicle.yaml",
