@@ -12,6 +12,13 @@
 //! forward and backward are each one loop over a contiguous slice, written branch-free so that
 //! LLVM vectorises it (built for AVX-512 / AVX2 and picked at run time).
 //!
+//! `smode_ode`: SmODE's whole ODE module (three layers × `unfolds` semi-implicit Euler steps,
+//! eq. 15, with the eq. 16 sums) as one op; its backward recomputes the forward per sample and
+//! runs the adjoint of eq. 15 back through the unfolds. At batch 1 this replaces ~250 candle ops.
+//!
+//! `reversal_drive`: the LTC update's Σ_j A_ji E_ji and Σ_j A_ji in one pass, without the
+//! [B, n_pre, n_post] conductance tensor.
+//!
 //! Set `SMODE_PLAIN_KERNELS=1` to run every network with the plain candle ops instead (the
 //! reference path; see docs/networks.md).
 
