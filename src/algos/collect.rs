@@ -69,8 +69,8 @@ impl Envs {
     pub fn new(sc: &Scenario) -> Result<Self> {
         let n = sc.num_envs.max(1);
         let mut slots = Vec::with_capacity(n);
-        for i in 0..n {
-            let inner = crate::envs::make_env(&sc.env, &sc.env_config)?;
+        let inners = crate::envs::make_envs(&sc.env, &sc.env_config, n)?;
+        for (i, inner) in inners.into_iter().enumerate() {
             let mut env = NoisyEnv::new(
                 inner,
                 sc.noise.clone(),

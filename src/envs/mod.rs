@@ -144,6 +144,22 @@ pub fn make_env(name: &str, cfg: &crate::scenario::EnvConfig) -> Result<Box<dyn 
     }
 }
 
+/// `n` environments of a task; MuJoCo tasks share one compiled model (read-only while
+/// stepping), each environment owning its simulator data.
+pub fn make_envs(
+    name: &str,
+    cfg: &crate::scenario::EnvConfig,
+    n: usize,
+) -> Result<Vec<Box<dyn Env>>> {
+    if let Some(task) = mujoco::Task::from_name(canonical_env(name)?) {
+        let model = mujoco::MjEnv::load_model(task)?;
+        return (0..n)
+            .map(|_| Ok(Box::new(mujoco::MjEnv::with_model(task, model.clone())?) as Box<dyn Env>))
+            .collect();
+    }
+    (0..n).map(|_| make_env(name, cfg)).collect()
+}
+
 pub fn make_model(name: &str, cfg: &crate::scenario::EnvConfig) -> Result<Option<Box<dyn Model>>> {
     match canonical_env(name)? {
         "lqr" => Ok(Some(Box::new(lqr::LqrModel::new(

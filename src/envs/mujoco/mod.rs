@@ -64,6 +64,12 @@ pub struct MjEnv {
 impl MjEnv {
     /// Load the task's XML from [`assets_dir`].
     pub fn new(task: Task) -> Result<Self> {
+        Self::with_model(task, Self::load_model(task)?)
+    }
+
+    /// The task's compiled model, to share between several environments (each then has only
+    /// its own `MjData`: `--num-envs`).
+    pub fn load_model(task: Task) -> Result<Arc<MjModel>> {
         let dir = assets_dir();
         let path = dir.join(task.xml());
         if !path.is_file() {
@@ -79,7 +85,12 @@ impl MjEnv {
                 path.display()
             ))
         })?;
-        let model = Arc::new(model);
+        Ok(Arc::new(model))
+    }
+
+    /// An environment on an already loaded model of `task`.
+    pub fn with_model(task: Task, model: Arc<MjModel>) -> Result<Self> {
+        let path = assets_dir().join(task.xml());
         let nq = model.nq() as usize;
         let nv = model.nv() as usize;
         let nu = model.nu() as usize;
