@@ -212,10 +212,9 @@ fn sigkill_then_resume_is_bit_identical_hopper_dsac() {
     );
 }
 
-#[test]
-fn sigint_writes_a_checkpoint_and_says_how_to_resume() {
-    let tmp = tempfile::tempdir().unwrap();
-    let cwd = tmp.path();
+/// Start a long LQR run, send `signal` once it is training, return the run's step at the
+/// checkpoint after checking the exit status and the one-line message.
+fn stop_with(signal: &str, cwd: &Path) -> u64 {
     let args = with_name(
         &[
             "--env",
@@ -239,12 +238,12 @@ fn sigint_writes_a_checkpoint_and_says_how_to_resume() {
     std::thread::sleep(Duration::from_millis(800));
     assert!(child.try_wait().unwrap().is_none(), "run ended early");
     let st = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
+        .args([signal, &child.id().to_string()])
         .status()
         .unwrap();
     assert!(st.success());
     let out = child.wait_with_output().unwrap();
-    assert_eq!(out.status.code(), Some(130), "exit code after SIGINT");
+    assert_eq!(out.status.code(), Some(130), "exit code after {signal}");
     let err = String::from_utf8_lossy(&out.stderr);
     let last = err.trim().lines().last().unwrap_or_default().to_string();
     assert!(
@@ -253,13 +252,28 @@ fn sigint_writes_a_checkpoint_and_says_how_to_resume() {
             && !err.contains("panicked"),
         "message: {err}"
     );
-    let ckpt = run.join("checkpoints/last.safetensors");
-    let step = step_of(&ckpt);
+    let step = step_of(&run.join("checkpoints/last.safetensors"));
     assert!(
         last.contains(&format!("step {step};")),
         "message names step {step}: {last}"
     );
     assert!(step > 0 && step < 100_000, "interrupted at step {step}");
+    step
+}
+
+#[test]
+fn sigterm_writes_a_checkpoint_too() {
+    let tmp = tempfile::tempdir().unwrap();
+    stop_with("-TERM", tmp.path());
+}
+
+#[test]
+fn sigint_writes_a_checkpoint_and_says_how_to_resume() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cwd = tmp.path();
+    let step = stop_with("-INT", cwd);
+    let run = cwd.join("runs/r");
+    let ckpt = run.join("checkpoints/last.safetensors");
 
     // It continues (a short budget so the test stays quick): only --steps may change.
     let target = (step + 300).to_string();
