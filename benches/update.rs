@@ -1,6 +1,6 @@
 //! One DSAC-T update (twin distributional critics [256, 256, 256] GELU, batch 256, the paper's
 //! settings) per actor network, one thread:
-//!   update_ms dsac <net> <obs>x<act> <median>
+//!   update_ms dsac <net>@<obs>x<act> <median>   (four fields, as issue 8 asks)
 //! Walker2d sizes (obs 17, act 6) and Humanoid sizes (obs 348, act 17).
 //! Run: cargo bench --bench update   (compare: python3 ../shared/bench/torch_update.py --threads 1)
 //! SMODE_BENCH_NETS=mlp,smode picks actors; SMODE_PLAIN_KERNELS=1 runs the plain candle ops.
@@ -58,7 +58,7 @@ fn main() -> anyhow::Result<()> {
                 }
             }
             println!(
-                "update_ms dsac {net} {obs_dim}x{act_dim} {:.1}",
+                "update_ms dsac {net}@{obs_dim}x{act_dim} {:.1}",
                 median(times)
             );
         }
