@@ -1,18 +1,12 @@
 //! End-to-end tests of the `smode` binary: LQR training against the Riccati optimum, noise
 //! raising the fluctuation ratio, seed reproducibility, and one-line errors for bad input.
 
+mod common;
+use common::smode;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 use std::sync::OnceLock;
-
-fn smode(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_smode"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("run smode")
-}
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))

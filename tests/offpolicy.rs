@@ -2,9 +2,11 @@
 //! the update schedule, a smoke run of every algorithm with every network through the binary,
 //! `smode eval` on a DSAC-T run, and learning tests on InvertedPendulum that can fail.
 
+mod common;
+use common::smode;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 use candle_core::{DType, Device, Tensor, Var};
 use rand::SeedableRng;
@@ -236,14 +238,6 @@ fn dsac_steps_the_actor_and_targets_every_second_update() {
 // ---------------------------------------------------------------------------------------------
 // Through the binary
 // ---------------------------------------------------------------------------------------------
-
-fn smode(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_smode"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("run smode")
-}
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))

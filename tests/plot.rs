@@ -1,15 +1,9 @@
 //! `smode plot` and the `progress.png` training writes.
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
+use common::smode;
 
-fn smode(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_smode"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("run smode")
-}
+use std::path::Path;
 
 fn png_size(path: &Path) -> (u32, u32) {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));

@@ -2,18 +2,13 @@
 //! checkpoint and says how to resume, resume refuses changed settings; and reproducibility
 //! (issue #5): the same seed gives the same progress.csv, also with several environments.
 
+mod common;
+use common::smode;
+
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
-
-fn smode(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_smode"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("run smode")
-}
 
 fn spawn(args: &[&str], cwd: &Path) -> Child {
     Command::new(env!("CARGO_BIN_EXE_smode"))

@@ -146,3 +146,12 @@ pub fn copy_tree(from: &std::path::Path, to: &std::path::Path) {
         }
     }
 }
+
+/// Run the smode binary with `args` in `cwd`.
+pub fn smode(args: &[&str], cwd: &std::path::Path) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_smode"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("run smode")
+}
