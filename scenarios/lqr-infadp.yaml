@@ -23,12 +23,18 @@ infadp:
   critic_hidden: [64, 64]
   critic_activation: gelu
   batch_size: 256       # 64 in Table 8; 256 halves the run-to-run spread on LQR (docs/results/lqr.md)
-  buffer_size: 100000
+  # 20k, not GOPS' 100k: early policies of LipsNet, LTC and SmODE leave the box and reach the
+  # ±20 state bound; with 100k those transitions stay in the buffer for most of the run, the critic
+  # fits targets of order 1e3 (loss ~1e6) and the actors drift (docs/results/lqr.md, session 3).
+  buffer_size: 20000
   warmup_steps: 1000
   env_steps_per_update: 8
   explore_std: 0.0      # GOPS LQ example; the model rollout explores the state space itself
   rollout_state: zero
-  lr_schedule: constant
+  # Linear decay to 0 and clipping at norm 1 (GOPS: constant, no clipping): without them the
+  # recurrent and Lipschitz-normalised actors oscillate around the optimum late in the run.
+  lr_schedule: linear
+  max_grad_norm: 1.0
 nets:
   mlp:
     hidden: [64, 64]
@@ -39,6 +45,10 @@ nets:
     lambda1: 1.0e-3        # assumed (Table 9 lost); 1e-2 pulls the policy off the optimum
     lambda2: 1.0e-3
     leak: eq15
+    # Δt = 1 per unfold ("iteration step size 6, discrete interval time 1", the reading that is not
+    # ncps'): with Δt = 1/6 the carried state lags and the policy ends 20-25% above the Riccati
+    # cost; with 6 it ends within 3% (docs/results/lqr.md, session 3).
+    elapsed_time: 6.0
     zero_output_bias: true
 eval:
   interval: 8000
