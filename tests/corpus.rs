@@ -551,6 +551,13 @@ fn cases() -> Vec<Case> {
             &["noise level"],
         ),
         case(
+            // The newest run under --out: the "evaluating the newest run" note must not come
+            // before the error (one stderr line).
+            "eval-newest-negative-noise",
+            &["eval", "--out", "runs", "--noise=-1"],
+            &["noise level"],
+        ),
+        case(
             "eval-unknown-noise-kind",
             &["eval", "--run", "runs/lqr", "--noise-kind", "pink"],
             &["unknown noise kind 'pink'"],

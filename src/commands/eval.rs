@@ -24,7 +24,7 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
         Some(d) => (d.clone(), false),
         None => (newest_run(&cli.runs_dir())?, true),
     };
-    // The note comes after a successful load: a failure stays one line, and says which run.
+    // A failed load of the newest run says which run it was.
     let run = match load_run(&dir, &a.checkpoint) {
         Ok(r) => r,
         Err(e) if newest => {
@@ -33,13 +33,6 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
         }
         Err(e) => return Err(e.into()),
     };
-    if newest {
-        eprintln!(
-            "smode: evaluating the newest run under {}: {}",
-            cli.runs_dir().display(),
-            dir.display()
-        );
-    }
     let mut noise = run.scenario.noise.clone();
     if let Some(k) = &a.noise_kind {
         noise.kind = match k.as_str() {
@@ -54,6 +47,14 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
             .map_err(anyhow::Error::msg)?;
     }
     noise.validate().map_err(anyhow::Error::msg)?;
+    // After every check that can fail, so a failure stays one line.
+    if newest {
+        eprintln!(
+            "smode: evaluating the newest run under {}: {}",
+            cli.runs_dir().display(),
+            dir.display()
+        );
+    }
     let seed = cli.seed.unwrap_or(run.scenario.seed);
     let sc = &run.scenario;
     let inner = smode::envs::make_env(&sc.env, &sc.env_config)?;
