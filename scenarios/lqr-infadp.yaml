@@ -45,10 +45,6 @@ nets:
     lambda1: 1.0e-3        # assumed (Table 9 lost); 1e-2 pulls the policy off the optimum
     lambda2: 1.0e-3
     leak: eq15
-    # Δt = 1 per unfold ("iteration step size 6, discrete interval time 1", the reading that is not
-    # ncps'): with Δt = 1/6 the carried state lags and the policy ends 20-25% above the Riccati
-    # cost; with 6 it ends within 3% (docs/results/lqr.md, session 3).
-    elapsed_time: 6.0
     zero_output_bias: true
 eval:
   interval: 8000

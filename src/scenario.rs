@@ -174,6 +174,23 @@ impl Scenario {
                 self.env
             ));
         }
+        // A setting the task does not read would be silently ignored: say so instead.
+        let env = crate::envs::canonical_env(&self.env).map_err(|e| e.to_string())?;
+        let d = EnvConfig::default();
+        if env != "lqr"
+            && (self.env_config.init_low != d.init_low || self.env_config.init_high != d.init_high)
+        {
+            return Err(format!(
+                "env_config.init_low/init_high are LQR's initial-state box and {env} does not use \
+                 them; remove them"
+            ));
+        }
+        if !env.starts_with("vehicle") && self.env_config.vehicle.is_some() {
+            return Err(format!(
+                "env_config.vehicle holds the vehicle tasks' settings and {env} does not use \
+                 them; remove it"
+            ));
+        }
         if self.steps == 0 {
             return Err("steps must be at least 1".into());
         }

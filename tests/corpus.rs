@@ -551,6 +551,28 @@ fn cases() -> Vec<Case> {
             &["noise level"],
         ),
         case(
+            "train-lqr-setting-on-vehicle",
+            &[
+                "train",
+                "--env",
+                "vehicle-dlc",
+                "--set",
+                "env_config.init_low=[0.5,0.5]",
+            ],
+            &["env_config.init_low", "vehicle-dlc does not use"],
+        ),
+        case(
+            "train-vehicle-setting-on-lqr",
+            &[
+                "train",
+                "--env",
+                "lqr",
+                "--set",
+                "env_config.vehicle.mass=1500",
+            ],
+            &["env_config.vehicle", "lqr does not use"],
+        ),
+        case(
             // The newest run under --out: the "evaluating the newest run" note must not come
             // before the error (one stderr line).
             "eval-newest-negative-noise",

@@ -71,7 +71,10 @@ pub struct SmodeConfig {
     pub neurons: Vec<usize>,
     /// Semi-implicit Euler unfolds per call (paper: 6).
     pub unfolds: usize,
-    /// Time covered by one call (paper: 1); Δt per unfold = elapsed_time / unfolds.
+    /// Time covered by one call; Δt per unfold = elapsed_time / unfolds. Default 6, i.e. Δt = 1:
+    /// the paper's "iteration step size of 6 and a discrete interval time of 1" read literally.
+    /// ncps reads its `elapsed_time = 1` as the whole call (Δt = 1/6); under the carried-state
+    /// protocol that lags, and SmODE failed LQR and the vehicle task with it (docs/networks.md).
     pub elapsed_time: f64,
     /// Weight of the time-constant term E[Σ f] (eq. 16).
     pub lambda1: f64,
@@ -96,7 +99,7 @@ impl Default for SmodeConfig {
             input_activation: Activation::Gelu,
             neurons: vec![],
             unfolds: 6,
-            elapsed_time: 1.0,
+            elapsed_time: 6.0,
             lambda1: 1e-2,
             lambda2: 1e-2,
             leak: LeakMode::Eq15,
