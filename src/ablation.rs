@@ -4,8 +4,8 @@
 //! resumes without redoing finished runs.
 
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
@@ -246,7 +246,13 @@ fn read_result(job: &Job) -> Option<RunResult> {
 }
 
 /// Train and evaluate one run (its directory is started afresh if an earlier attempt died).
-pub fn run_job(job: &Job, eval_episodes: usize) -> Result<RunResult> {
+/// With `stop` set mid-run, training stops after its current step and this returns
+/// [`Error::Interrupted`]; the run has no `result.csv`, so the next invocation redoes it.
+pub fn run_job(
+    job: &Job,
+    eval_episodes: usize,
+    stop: Option<Arc<AtomicBool>>,
+) -> Result<RunResult> {
     if job.dir.exists() {
         std::fs::remove_dir_all(&job.dir).map_err(|source| Error::Write {
             path: job.dir.clone(),
@@ -261,7 +267,12 @@ pub fn run_job(job: &Job, eval_episodes: usize) -> Result<RunResult> {
         &job.dir.join(CONFIG_FILE),
         job.scenario.to_yaml().as_bytes(),
     )?;
-    crate::algos::trainer::train(&job.scenario, &job.dir, true)?;
+    let opts = crate::algos::trainer::TrainOptions {
+        quiet: true,
+        stop,
+        ..Default::default()
+    };
+    crate::algos::trainer::train_with(&job.scenario, &job.dir, &opts)?;
     let run = crate::checkpoint::load_run(&job.dir, "last")?;
     let sc = &job.scenario;
     let noise = sc.noise.clone();
@@ -290,12 +301,17 @@ pub fn run_job(job: &Job, eval_episodes: usize) -> Result<RunResult> {
 }
 
 /// Run every job not finished yet on `jobs` worker threads; `tick(done, total)` reports progress.
+/// Once `stop` is set no new run starts, the runs in progress stop after their current step, and
+/// this returns [`Error::GridInterrupted`] (finished runs keep their `result.csv`).
 pub fn run_all(
     jobs: &[Job],
     eval_episodes: usize,
     workers: usize,
+    stop: Option<Arc<AtomicBool>>,
+    out: &Path,
     tick: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Vec<RunResult>> {
+    let stopped = || stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
     let results: Mutex<Vec<Option<RunResult>>> = Mutex::new(jobs.iter().map(read_result).collect());
     let todo: Vec<usize> = (0..jobs.len())
         .filter(|&i| results.lock().expect("lock")[i].is_none())
@@ -308,16 +324,17 @@ pub fn run_all(
         for _ in 0..workers.max(1).min(todo.len().max(1)) {
             s.spawn(|| {
                 loop {
-                    if failure.lock().expect("lock").is_some() {
+                    if failure.lock().expect("lock").is_some() || stopped() {
                         return;
                     }
                     let k = next.fetch_add(1, Ordering::SeqCst);
                     let Some(&i) = todo.get(k) else { return };
-                    match run_job(&jobs[i], eval_episodes) {
+                    match run_job(&jobs[i], eval_episodes, stop.clone()) {
                         Ok(r) => {
                             results.lock().expect("lock")[i] = Some(r);
                             tick(done.fetch_add(1, Ordering::SeqCst) + 1, jobs.len());
                         }
+                        Err(Error::Interrupted { .. }) => return,
                         Err(e) => {
                             let mut f = failure.lock().expect("lock");
                             if f.is_none() {
@@ -336,9 +353,16 @@ pub fn run_all(
     if let Some(e) = failure.into_inner().expect("lock") {
         return Err(e);
     }
+    let results = results.into_inner().expect("lock");
+    let finished = results.iter().filter(|r| r.is_some()).count();
+    if finished < jobs.len() {
+        return Err(Error::GridInterrupted {
+            done: finished,
+            total: jobs.len(),
+            out: out.to_path_buf(),
+        });
+    }
     Ok(results
-        .into_inner()
-        .expect("lock")
         .into_iter()
         .map(|r| r.expect("every job ran"))
         .collect())

@@ -46,6 +46,17 @@ pub enum Error {
         checkpoint: PathBuf,
         run: PathBuf,
     },
+    /// SIGINT or SIGTERM during `smode ablate`: finished runs keep their results, runs in
+    /// progress are redone from scratch by the next invocation.
+    #[error(
+        "interrupted with {done} of {total} runs finished (kept in {}); run the same command again to continue",
+        out.display()
+    )]
+    GridInterrupted {
+        done: usize,
+        total: usize,
+        out: PathBuf,
+    },
     #[error("tensor error: {0}")]
     Candle(#[from] candle_core::Error),
     #[error("csv error: {0}")]

@@ -32,7 +32,12 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         // SIGINT/SIGTERM: not a failure of the run, but not a finished run either (130, as a
         // shell reports a program stopped by Ctrl-C).
-        Err(e) if matches!(e.downcast_ref(), Some(smode::Error::Interrupted { .. })) => {
+        Err(e)
+            if matches!(
+                e.downcast_ref(),
+                Some(smode::Error::Interrupted { .. } | smode::Error::GridInterrupted { .. })
+            ) =>
+        {
             let inner = e.downcast_ref::<smode::Error>().expect("matched above");
             eprintln!("smode: {inner}");
             ExitCode::from(130)

@@ -289,3 +289,98 @@ fn bad_ablation_requests_fail_cleanly() {
         "files were written"
     );
 }
+
+#[test]
+fn sigint_keeps_finished_runs_and_the_same_command_continues() {
+    use std::process::Stdio;
+    use std::time::{Duration, Instant};
+    let tmp = tempfile::tempdir().unwrap();
+    // 8 runs on one worker: the first ones are short, the later ones long enough to be caught
+    // in progress.
+    let args = [
+        "ablate",
+        "--env",
+        "lqr",
+        "--seeds",
+        "1",
+        "--levels",
+        "0,0.3",
+        "--steps",
+        "3000",
+        "--eval-episodes",
+        "2",
+        "--jobs",
+        "1",
+        "--quiet",
+        "--out",
+        "out",
+    ];
+    let mut child = Command::new(env!("CARGO_BIN_EXE_smode"))
+        .args(args)
+        .current_dir(tmp.path())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let runs = tmp.path().join("out/ablation-lqr-regularisers/runs");
+    let results = || -> Vec<std::path::PathBuf> {
+        let Ok(rd) = std::fs::read_dir(&runs) else {
+            return vec![];
+        };
+        let mut v: Vec<_> = rd
+            .map(|e| e.unwrap().path().join("result.csv"))
+            .filter(|p| p.is_file())
+            .collect();
+        v.sort();
+        v
+    };
+    let t0 = Instant::now();
+    while results().is_empty() {
+        assert!(child.try_wait().unwrap().is_none(), "grid ended early");
+        assert!(t0.elapsed() < Duration::from_secs(300), "no run finished");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let st = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{err}");
+    let last = err.lines().last().unwrap_or_default();
+    assert!(
+        last.contains("runs finished") && last.contains("run the same command again"),
+        "{err}"
+    );
+    let kept = results();
+    assert!(!kept.is_empty() && kept.len() < 8, "{} results", kept.len());
+    // Content and modification time: a redone run would write the same numbers (seeded).
+    let stamp = |p: &std::path::PathBuf| {
+        (
+            std::fs::read_to_string(p).unwrap(),
+            std::fs::metadata(p).unwrap().modified().unwrap(),
+        )
+    };
+    let before: Vec<_> = kept.iter().map(stamp).collect();
+    assert!(
+        !tmp.path()
+            .join("out/ablation-lqr-regularisers/ablation.csv")
+            .exists(),
+        "an interrupted grid writes no ablation.csv"
+    );
+
+    // The same command finishes the grid and leaves the finished runs' results untouched.
+    let o = smode(&args, tmp.path());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(results().len(), 8);
+    for (p, b) in kept.iter().zip(&before) {
+        assert_eq!(&stamp(p), b, "{} was redone", p.display());
+    }
+    let mut r = csv::Reader::from_path(
+        tmp.path()
+            .join("out/ablation-lqr-regularisers/ablation.csv"),
+    )
+    .unwrap();
+    assert_eq!(r.records().count(), 8);
+}

@@ -1,3 +1,5 @@
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
@@ -165,12 +167,34 @@ pub fn run(cli: &Cli, a: &AblateArgs) -> Result<()> {
         "ablate runs",
         cli.quiet,
     ));
-    let results = ablation::run_all(&jobs, cfg.eval_episodes, jobs_n, &|done, total| {
+    // First Ctrl-C / SIGTERM: no new run starts, the runs in progress stop after their step,
+    // exit 130; finished runs are kept and the same command continues. A second one quits at once.
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    let quiet = cli.quiet;
+    ctrlc::set_handler(move || {
+        if flag.swap(true, Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+        if !quiet {
+            eprintln!("\nsmode: stopping the runs in progress (again to quit at once)");
+        }
+    })
+    .context("cannot install the SIGINT/SIGTERM handler")?;
+    let tick = |done: usize, total: usize| {
         progress
             .lock()
             .expect("lock")
             .set(done as u64, None, &format!("{done}/{total} runs"));
-    })?;
+    };
+    let results = match ablation::run_all(&jobs, cfg.eval_episodes, jobs_n, Some(stop), &out, &tick)
+    {
+        Ok(r) => r,
+        Err(e) => {
+            progress.lock().expect("lock").finish("");
+            return Err(e.into());
+        }
+    };
     let cells = ablation::summarise(&results);
     write_atomic(
         &out.join("ablation.csv"),
