@@ -1,5 +1,3 @@
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
@@ -169,18 +167,7 @@ pub fn run(cli: &Cli, a: &AblateArgs) -> Result<()> {
     ));
     // First Ctrl-C / SIGTERM: no new run starts, the runs in progress stop after their step,
     // exit 130; finished runs are kept and the same command continues. A second one quits at once.
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = stop.clone();
-    let quiet = cli.quiet;
-    ctrlc::set_handler(move || {
-        if flag.swap(true, Ordering::SeqCst) {
-            std::process::exit(130);
-        }
-        if !quiet {
-            eprintln!("\nsmode: stopping the runs in progress (again to quit at once)");
-        }
-    })
-    .context("cannot install the SIGINT/SIGTERM handler")?;
+    let stop = super::stop_on_signal(cli.quiet, "stopping the runs in progress")?;
     let tick = |done: usize, total: usize| {
         progress
             .lock()

@@ -1,6 +1,4 @@
 use std::path::Path;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result, bail};
 
@@ -182,20 +180,7 @@ fn first_difference(a: &Scenario, b: &Scenario) -> Option<(String, String, Strin
 fn run_training(cli: &Cli, a: &TrainArgs, sc: &Scenario, dir: &Path, resume: bool) -> Result<()> {
     // First Ctrl-C / SIGTERM: finish the step, checkpoint, exit 130. A second one quits at once
     // (every file is written atomically, so that loses only the steps since the checkpoint).
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = stop.clone();
-    let quiet = cli.quiet;
-    ctrlc::set_handler(move || {
-        if flag.swap(true, Ordering::SeqCst) {
-            std::process::exit(130);
-        }
-        if !quiet {
-            eprintln!(
-                "\nsmode: stopping after this step to write a checkpoint (again to quit at once)"
-            );
-        }
-    })
-    .context("cannot install the SIGINT/SIGTERM handler")?;
+    let stop = super::stop_on_signal(cli.quiet, "stopping after this step to write a checkpoint")?;
     let opts = TrainOptions {
         quiet: cli.quiet,
         resume,
