@@ -245,6 +245,28 @@ fn read_result(job: &Job) -> Option<RunResult> {
     })
 }
 
+/// The summed `wall_s` of the finished runs that recorded one, and how many did (results
+/// written before smode recorded it have none).
+pub fn run_seconds(jobs: &[Job]) -> (f64, usize) {
+    let mut total = 0.0;
+    let mut n = 0;
+    for job in jobs {
+        let Ok(text) = std::fs::read_to_string(job.dir.join(RESULT_FILE)) else {
+            continue;
+        };
+        let wall = text
+            .lines()
+            .nth(1)
+            .and_then(|l| l.split(',').nth(5))
+            .and_then(|w| w.parse::<f64>().ok());
+        if let Some(w) = wall {
+            total += w;
+            n += 1;
+        }
+    }
+    (total, n)
+}
+
 /// Train and evaluate one run (its directory is started afresh if an earlier attempt died).
 /// With `stop` set mid-run, training stops after its current step and this returns
 /// [`Error::Interrupted`]; the run has no `result.csv`, so the next invocation redoes it.
@@ -253,6 +275,7 @@ pub fn run_job(
     eval_episodes: usize,
     stop: Option<Arc<AtomicBool>>,
 ) -> Result<RunResult> {
+    let start = std::time::Instant::now();
     if job.dir.exists() {
         std::fs::remove_dir_all(&job.dir).map_err(|source| Error::Write {
             path: job.dir.clone(),
@@ -292,9 +315,16 @@ pub fn run_job(
         tar: ev.tar,
         fluctuation: ev.fluct,
     };
+    // wall_s: training and evaluation of this run, so a grid spread over several invocations
+    // can still report what it cost (`run_seconds`).
     let text = format!(
-        "variant,noise,seed,tar,fluctuation\n{},{},{},{},{}\n",
-        r.variant, r.level, r.seed, r.tar, r.fluctuation
+        "variant,noise,seed,tar,fluctuation,wall_s\n{},{},{},{},{},{:.1}\n",
+        r.variant,
+        r.level,
+        r.seed,
+        r.tar,
+        r.fluctuation,
+        start.elapsed().as_secs_f64()
     );
     write_atomic(&job.dir.join(RESULT_FILE), text.as_bytes())?;
     Ok(r)

@@ -137,7 +137,8 @@ fn reduced_table1_nets_grid_end_to_end() {
     let last = stdout.lines().last().unwrap_or_default();
     assert!(
         last.starts_with("ablation nets on vehicle-dlc (8 runs, 2 jobs) finished in ")
-            && last.contains("s -> "),
+            && last.contains("s -> ")
+            && last.contains("; the runs took "),
         "the wall time is the last line: {stdout}"
     );
     let dir = tmp.path().join("out/ablation-vehicle-dlc-nets");

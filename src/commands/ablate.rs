@@ -199,8 +199,19 @@ pub fn run(cli: &Cli, a: &AblateArgs) -> Result<()> {
     let wall = start.elapsed().as_secs_f64();
     progress.lock().expect("lock").finish("");
     print!("{summary}");
+    // Runs finished by earlier invocations of the same command are not in `wall`; their own
+    // times are (when recorded).
+    let (run_s, timed) = ablation::run_seconds(&jobs);
+    let runs_line = if timed == jobs.len() {
+        format!("; the runs took {run_s:.1}s of run time in all")
+    } else {
+        format!(
+            "; {timed} of {} runs recorded their time: {run_s:.1}s",
+            jobs.len()
+        )
+    };
     println!(
-        "ablation {} on {env} ({} runs, {jobs_n} jobs) finished in {wall:.1}s -> {}",
+        "ablation {} on {env} ({} runs, {jobs_n} jobs) finished in {wall:.1}s -> {}{runs_line}",
         what.as_str(),
         jobs.len(),
         out.display()
