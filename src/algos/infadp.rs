@@ -57,6 +57,12 @@ pub struct InfadpConfig {
     pub max_grad_norm: Option<f64>,
     /// Learning-rate schedule over the run: `constant` (GOPS) or `linear` decay to zero.
     pub lr_schedule: LrSchedule,
+    /// Fraction of the run over which the actor's penalty (SmODE's λ1/λ2 terms, eq. 16) ramps
+    /// linearly from 0 to full weight. 0 (default) is the paper: full weight from the first
+    /// update. On the vehicle task Table 8's λ1 closes every synapse of a seed's second ODE layer
+    /// within the first 500 updates, before the return has shaped the policy, and that policy
+    /// never recovers (docs/results/table1.md); a ramp lets the return act first.
+    pub penalty_warmup: f64,
 }
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
@@ -103,6 +109,7 @@ impl Default for InfadpConfig {
             burn_in: 0,
             max_grad_norm: None,
             lr_schedule: LrSchedule::Constant,
+            penalty_warmup: 0.0,
         }
     }
 }
@@ -118,6 +125,7 @@ impl InfadpConfig {
         };
         unit("gamma", self.gamma)?;
         unit("tau", self.tau)?;
+        unit("penalty_warmup", self.penalty_warmup)?;
         for (n, v) in [("actor_lr", self.actor_lr), ("critic_lr", self.critic_lr)] {
             if !(v.is_finite() && v > 0.0 && v < 1.0) {
                 return Err(format!("infadp.{n} must be in (0, 1) (got {v})"));
@@ -198,6 +206,8 @@ pub struct Infadp {
     critic_opt: Adam,
     model: Box<dyn Model>,
     iteration: u64,
+    /// Weight on the actor's penalty now, from `penalty_warmup` and the run's progress.
+    penalty_scale: f64,
 }
 
 pub const METRICS: &[&str] = &["critic_loss", "actor_loss", "penalty"];
@@ -253,6 +263,7 @@ impl Infadp {
             critic_opt,
             model,
             iteration: 0,
+            penalty_scale: cfg.penalty_scale(0.0),
         })
     }
 
@@ -298,11 +309,13 @@ impl Infadp {
         Ok((g, penalty))
     }
 
-    /// Scale both learning rates by the schedule at `progress` ∈ [0, 1] of the run.
+    /// Scale both learning rates by the schedule, and the penalty by its warm-up, at
+    /// `progress` ∈ [0, 1] of the run.
     pub fn set_progress(&mut self, progress: f64) {
         let f = self.cfg.lr_schedule.factor(progress);
         self.actor_opt.lr = self.cfg.actor_lr * f;
         self.critic_opt.lr = self.cfg.critic_lr * f;
+        self.penalty_scale = self.cfg.penalty_scale(progress);
     }
 
     pub fn update(&mut self, batch: &Batch) -> Result<[f64; 3]> {
@@ -319,7 +332,7 @@ impl Infadp {
         } else {
             let (g, penalty) = self.rollout(&batch.state, &batch.obs)?;
             let objective = g.mean_all()?.neg()?;
-            let loss = (&objective + &penalty)?;
+            let loss = (&objective + (&penalty * self.penalty_scale)?)?;
             let grads = loss.backward()?;
             self.actor_opt.step(&grads)?;
             Ok([f64::NAN, scalar(&objective)?, scalar(&penalty)?])
@@ -396,6 +409,16 @@ impl super::offpolicy::OffPolicyAgent for Infadp {
 }
 
 impl InfadpConfig {
+    /// Weight on the actor's penalty at `progress` ∈ [0, 1] of the run: a linear ramp from 0 to 1
+    /// over the first `penalty_warmup` of it (1 throughout when it is 0).
+    pub fn penalty_scale(&self, progress: f64) -> f64 {
+        if self.penalty_warmup > 0.0 {
+            (progress / self.penalty_warmup).clamp(0.0, 1.0)
+        } else {
+            1.0
+        }
+    }
+
     pub fn loop_config(&self) -> super::offpolicy::LoopConfig {
         super::offpolicy::LoopConfig {
             buffer_size: self.buffer_size,
@@ -410,4 +433,80 @@ impl InfadpConfig {
 
 fn scalar(t: &Tensor) -> candle_core::Result<f64> {
     t.to_dtype(DType::F64)?.to_scalar::<f64>()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::envs::lqr::{LqrConfig, LqrModel};
+
+    fn agent(lambda: f64, warmup: f64) -> Infadp {
+        let cfg = InfadpConfig {
+            penalty_warmup: warmup,
+            ..InfadpConfig::default()
+        };
+        let mut nets = NetsConfig::default();
+        nets.smode.lambda1 = lambda;
+        nets.smode.lambda2 = lambda;
+        let model = Box::new(LqrModel::new(LqrConfig::default()));
+        Infadp::new(&cfg, "smode", &nets, 2, 1, model, 7).expect("agent")
+    }
+
+    fn batch() -> Batch {
+        let s = Tensor::new(&[[0.5f32, -0.2], [-1.0, 0.3], [0.1, 0.8]], &Device::Cpu).unwrap();
+        Batch {
+            obs: s.clone(),
+            state: s.clone(),
+            act: Tensor::zeros((3, 1), DType::F32, &Device::Cpu).unwrap(),
+            rew: Tensor::zeros(3, DType::F32, &Device::Cpu).unwrap(),
+            next_obs: s,
+            done: Tensor::zeros(3, DType::F32, &Device::Cpu).unwrap(),
+        }
+    }
+
+    /// Critic step then actor step; the actor's weights afterwards, flattened.
+    fn actor_after_one_iteration(a: &mut Infadp, progress: f64) -> Vec<f32> {
+        a.set_progress(progress);
+        a.update(&batch()).unwrap();
+        a.update(&batch()).unwrap();
+        let mut names: Vec<_> = vars_with_prefix(&a.vars, "actor.");
+        names.sort_by(|x, y| x.0.cmp(&y.0));
+        names
+            .iter()
+            .flat_map(|(_, v)| v.flatten_all().unwrap().to_vec1::<f32>().unwrap())
+            .collect()
+    }
+
+    #[test]
+    fn penalty_warmup_ramps_linearly_then_holds() {
+        let c = InfadpConfig {
+            penalty_warmup: 0.25,
+            ..InfadpConfig::default()
+        };
+        assert_eq!(c.penalty_scale(0.0), 0.0);
+        assert!((c.penalty_scale(0.125) - 0.5).abs() < 1e-12);
+        assert_eq!(c.penalty_scale(0.25), 1.0);
+        assert_eq!(c.penalty_scale(0.9), 1.0);
+        assert_eq!(InfadpConfig::default().penalty_scale(0.0), 1.0);
+    }
+
+    #[test]
+    fn at_the_start_of_the_warmup_the_penalty_does_not_move_the_actor() {
+        let plain = actor_after_one_iteration(&mut agent(0.0, 0.0), 0.0);
+        let ramped = actor_after_one_iteration(&mut agent(10.0, 0.5), 0.0);
+        let full = actor_after_one_iteration(&mut agent(10.0, 0.0), 0.0);
+        assert_eq!(
+            plain, ramped,
+            "a zero-weight penalty changed the actor step"
+        );
+        assert_ne!(
+            plain, full,
+            "λ = 10 without warm-up should change the actor step"
+        );
+        let later = actor_after_one_iteration(&mut agent(10.0, 0.5), 0.6);
+        assert_eq!(
+            full, later,
+            "past the warm-up the penalty has its full weight"
+        );
+    }
 }
