@@ -140,6 +140,20 @@ fn every_scenario_file_is_a_builtin_a_grid_or_loads() {
             );
             continue;
         }
+        let text = std::fs::read_to_string(path).unwrap();
+        if text.lines().any(|l| l.starts_with("levels:")) {
+            // A grid for `smode ablate --config`: it must plan with its own env and what.
+            let cfg: AblationConfig =
+                serde_yaml_ng::from_str(&text).unwrap_or_else(|e| panic!("{name}: {e}"));
+            cfg.validate().unwrap_or_else(|e| panic!("{name}: {e}"));
+            let what = cfg
+                .what
+                .unwrap_or_else(|| panic!("{name}: a grid file names its what"));
+            let jobs = smode::ablation::plan(&cfg, what, Path::new("unused"))
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert!(!jobs.is_empty(), "{name} plans no run");
+            continue;
+        }
         Scenario::load(Some(path), &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
     }
 }
