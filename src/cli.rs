@@ -107,9 +107,14 @@ pub struct FluctuationArgs {
     /// High-frequency cutoff in cycles per step (Nyquist 0.5).
     #[arg(long, default_value_t = 0.1)]
     pub cutoff: f64,
-    /// Which true-state component to plot beside the actions.
-    #[arg(long, default_value_t = 0)]
-    pub state_index: usize,
+    /// Which true-state component to plot beside the actions (default: the task's own, e.g.
+    /// the lateral velocity for the vehicle tasks as in the paper's Fig. 2, else 0).
+    #[arg(long)]
+    pub state_index: Option<usize>,
+    /// Overlay the noise-free MPC baseline from the same initial states (tasks with a
+    /// differentiable model: vehicle-dlc, vehicle-sine, lqr), as the paper's Fig. 2.
+    #[arg(long)]
+    pub mpc: bool,
     /// Figure path (default: <first run>/fluctuation/<kind>-<level>/fluctuation.png).
     #[arg(long)]
     pub figure: Option<PathBuf>,

@@ -9,6 +9,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
 
 use crate::Result;
+use crate::control::mpc::Controller;
 use crate::envs::{Env, NoiseSpec, NoisyEnv};
 use crate::metrics::{Policy, fluctuation, mean_std};
 use crate::nets::Actor;
@@ -63,6 +64,48 @@ pub fn trace(
     seed: u64,
     cutoff: f64,
 ) -> Result<Trace> {
+    let mut policy = Policy::new(actor);
+    trace_with(env, noise, episodes, seed, cutoff, &mut |obs, _, start| {
+        if start {
+            policy.reset();
+        }
+        policy.act(obs)
+    })
+}
+
+/// Roll a model-based controller (it reads the true state) for `episodes` noise-free episodes,
+/// from the same initial states as [`trace`] with this seed: the reference line of Fig. 2.
+pub fn trace_controller(
+    ctrl: &mut dyn Controller,
+    env: Box<dyn Env>,
+    episodes: usize,
+    seed: u64,
+    cutoff: f64,
+) -> Result<Trace> {
+    trace_with(
+        env,
+        NoiseSpec::default(),
+        episodes,
+        seed,
+        cutoff,
+        &mut |obs, state, start| {
+            if start {
+                ctrl.reset();
+            }
+            ctrl.act(state, obs)
+        },
+    )
+}
+
+/// The shared loop: `act(observation, true state, episode start)` gives each action.
+fn trace_with(
+    env: Box<dyn Env>,
+    noise: NoiseSpec,
+    episodes: usize,
+    seed: u64,
+    cutoff: f64,
+    act: &mut dyn FnMut(&[f64], &[f64], bool) -> Result<Vec<f64>>,
+) -> Result<Trace> {
     let mut env = NoisyEnv::new(
         env,
         noise,
@@ -72,17 +115,15 @@ pub fn trace(
         seed,
         crate::algos::trainer::SEED_EVAL_ENV,
     ));
-    let mut policy = Policy::new(actor);
     let (mut rows, mut returns, mut fls, mut hfs) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for ep in 0..episodes {
         let mut obs = env.reset(&mut rng);
-        policy.reset();
         let mut actions = Vec::new();
         let mut ret = 0.0;
         for t in 0..env.inner.max_steps() {
             let state = env.inner.true_state();
-            let a = policy.act(&obs)?;
+            let a = act(&obs, &state, t == 0)?;
             let st = env.step(&a)?;
             rows.push(StepRow {
                 episode: ep,

@@ -464,6 +464,52 @@ fn train_smoke_through_binary() {
     assert_eq!(col("step"), "2000");
     let tar: f64 = col("eval_tar").parse().unwrap();
     assert!(tar.is_finite(), "{text}");
+
+    // `smode fluctuation --mpc` overlays the noise-free MPC from the same initial state: its
+    // trace starts from the policy's initial state.
+    let run = out.join("veh");
+    let o = Command::new(env!("CARGO_BIN_EXE_smode"))
+        .args([
+            "fluctuation",
+            "--quiet",
+            "--episodes",
+            "1",
+            "--noise",
+            "0.05",
+            "--mpc",
+        ])
+        .arg("--run")
+        .arg(&run)
+        .current_dir(tmp.path())
+        .output()
+        .expect("run smode");
+    assert!(
+        o.status.success(),
+        "fluctuation failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let fl = run.join("fluctuation");
+    let first_state = |csv: PathBuf| {
+        let text = std::fs::read_to_string(&csv).unwrap();
+        let mut lines = text.lines();
+        let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+        let row: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+        (0..7)
+            .map(|i| {
+                let k = header
+                    .iter()
+                    .position(|h| *h == format!("state_{i}"))
+                    .unwrap();
+                row[k].parse::<f64>().unwrap()
+            })
+            .collect::<Vec<f64>>()
+    };
+    assert_eq!(
+        first_state(fl.join("gaussian-0.05").join("trace.csv")),
+        first_state(fl.join("mpc").join("trace.csv")),
+        "the MPC episode must start from the policy's initial state"
+    );
+    assert!(fl.join("gaussian-0.05").join("fluctuation.png").is_file());
 }
 
 /// Not in CI (`cargo test --test vehicle -- --ignored --nocapture`): MPC's TAR on both tasks over

@@ -2,7 +2,7 @@ use anyhow::{Context, Result, bail};
 
 use smode::checkpoint::load_run;
 use smode::envs::NoiseKind;
-use smode::fluctuation::{episodes_csv, trace, trace_csv};
+use smode::fluctuation::{episodes_csv, trace, trace_controller, trace_csv};
 use smode::metrics::mean_std;
 use smode::plot::{Panel, Series, save_png};
 use smode::rundir::write_atomic;
@@ -46,6 +46,26 @@ pub fn run(cli: &Cli, a: &FluctuationArgs) -> Result<()> {
         .iter()
         .map(|d| load_run(d, &a.checkpoint))
         .collect::<smode::Result<Vec<_>>>()?;
+    let first = &runs[0].scenario;
+    // The MPC needs the task's model: check before anything is written.
+    let mpc_model = if a.mpc {
+        let model = smode::envs::make_model(&first.env, &first.env_config)?;
+        let Some(model) = model else {
+            bail!(
+                "--mpc: {} has no differentiable model for the MPC baseline; drop --mpc (it applies to vehicle-dlc, vehicle-sine and lqr)",
+                first.env
+            );
+        };
+        if runs.iter().any(|r| r.scenario.env != first.env) {
+            bail!("--mpc: the runs are of different tasks; overlay the MPC with runs of one task");
+        }
+        Some(model)
+    } else {
+        None
+    };
+    let probe = smode::envs::make_env(&first.env, &first.env_config)?;
+    let state_index = a.state_index.unwrap_or(probe.plot_state_index());
+    let (state_label, action_label) = (probe.state_label(state_index), probe.action_label(0));
     let mut action_series = Vec::new();
     let mut state_series = Vec::new();
     let mut figure_default = None;
@@ -65,10 +85,9 @@ pub fn run(cli: &Cli, a: &FluctuationArgs) -> Result<()> {
         noise.validate().map_err(anyhow::Error::msg)?;
         let env = smode::envs::make_env(&sc.env, &sc.env_config)?;
         let state_dim = env.state_dim();
-        if a.state_index >= state_dim {
+        if state_index >= state_dim {
             bail!(
-                "--state-index {} is out of range: {} has {state_dim} state components",
-                a.state_index,
+                "--state-index {state_index} is out of range: {} has {state_dim} state components",
                 sc.env
             );
         }
@@ -119,7 +138,41 @@ pub fn run(cli: &Cli, a: &FluctuationArgs) -> Result<()> {
         state_series.push(Series {
             label,
             x,
-            y: ep0.iter().map(|r| r.state[a.state_index]).collect(),
+            y: ep0.iter().map(|r| r.state[state_index]).collect(),
+            band: None,
+        });
+    }
+    if let Some(model) = &mpc_model {
+        let cfg = smode::control::mpc::MpcConfig::default();
+        let mut mpc = smode::control::mpc::Mpc::new(model.as_ref(), cfg)?;
+        let env = smode::envs::make_env(&first.env, &first.env_config)?;
+        let seed = cli.seed.unwrap_or(first.seed);
+        let tr = trace_controller(&mut mpc, env, a.episodes, seed, a.cutoff)?;
+        let dir = runs[0].dir.join("fluctuation").join("mpc");
+        std::fs::create_dir_all(&dir)
+            .with_context(|| format!("cannot create {}", dir.display()))?;
+        write_atomic(&dir.join("trace.csv"), trace_csv(&tr).as_bytes())?;
+        write_atomic(&dir.join("episodes.csv"), episodes_csv(&tr).as_bytes())?;
+        let (fl, fl_sd) = mean_std(&tr.fluctuations);
+        let (hf, _) = mean_std(&tr.high_freq_share);
+        let (ret, _) = mean_std(&tr.returns);
+        println!(
+            "mpc (true state, noise-free)  return {ret:.3}  fluctuation {fl:.5} ± {fl_sd:.5}  high-frequency share {hf:.3} -> {}",
+            dir.display()
+        );
+        let ep0: Vec<_> = tr.rows.iter().filter(|r| r.episode == 0).collect();
+        let x: Vec<f64> = ep0.iter().map(|r| r.t as f64).collect();
+        let label = "mpc (noise-free reference)".to_string();
+        action_series.push(Series {
+            label: label.clone(),
+            x: x.clone(),
+            y: ep0.iter().map(|r| r.action[0]).collect(),
+            band: None,
+        });
+        state_series.push(Series {
+            label,
+            x,
+            y: ep0.iter().map(|r| r.state[state_index]).collect(),
             band: None,
         });
     }
@@ -133,15 +186,15 @@ pub fn run(cli: &Cli, a: &FluctuationArgs) -> Result<()> {
         &figure,
         &[
             Panel {
-                title: format!("Action 0 over time ({env_name})"),
+                title: format!("{action_label}, first episode ({env_name})"),
                 x_label: "step".into(),
-                y_label: "normalised action".into(),
+                y_label: action_label.clone(),
                 series: action_series,
             },
             Panel {
-                title: format!("True state {} over time", a.state_index),
+                title: format!("{state_label}, first episode"),
                 x_label: "step".into(),
-                y_label: format!("state[{}]", a.state_index),
+                y_label: state_label.clone(),
                 series: state_series,
             },
         ],

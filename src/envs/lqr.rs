@@ -101,6 +101,19 @@ impl Env for Lqr {
     fn name(&self) -> &str {
         "lqr"
     }
+    fn state_label(&self, i: usize) -> String {
+        match i {
+            0 => "position p".into(),
+            1 => "velocity v".into(),
+            _ => format!("state[{i}]"),
+        }
+    }
+    fn action_label(&self, i: usize) -> String {
+        match i {
+            0 => "force u (normalised)".into(),
+            _ => format!("action[{i}]"),
+        }
+    }
     fn obs_dim(&self) -> usize {
         2
     }

@@ -41,6 +41,18 @@ pub trait Env: Send {
     fn snapshot(&self) -> Vec<f64>;
     /// Put back what [`Env::snapshot`] returned (a snapshot of the same task).
     fn restore(&mut self, snap: &[f64]) -> Result<()>;
+    /// Name and unit of true-state component `i`, for figure axes.
+    fn state_label(&self, i: usize) -> String {
+        format!("state[{i}]")
+    }
+    /// The true-state component figures show beside the actions by default.
+    fn plot_state_index(&self) -> usize {
+        0
+    }
+    /// Name of normalised action component `i`, for figure axes.
+    fn action_label(&self, i: usize) -> String {
+        format!("action[{i}]")
+    }
 }
 
 /// The error for a snapshot of the wrong length.

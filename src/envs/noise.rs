@@ -213,4 +213,13 @@ impl Env for NoisyEnv {
     fn restore(&mut self, snap: &[f64]) -> Result<()> {
         self.inner.restore(snap)
     }
+    fn state_label(&self, i: usize) -> String {
+        self.inner.state_label(i)
+    }
+    fn action_label(&self, i: usize) -> String {
+        self.inner.action_label(i)
+    }
+    fn plot_state_index(&self) -> usize {
+        self.inner.plot_state_index()
+    }
 }

@@ -388,6 +388,31 @@ impl Env for Vehicle {
     fn name(&self) -> &str {
         self.name
     }
+    fn state_label(&self, i: usize) -> String {
+        const NAMES: [&str; STATE_DIM] = [
+            "x (m)",
+            "y (m)",
+            "heading φ (rad)",
+            "longitudinal speed u (m/s)",
+            "lateral velocity v (m/s)",
+            "yaw rate ω (rad/s)",
+            "reference time t (s)",
+        ];
+        NAMES
+            .get(i)
+            .map_or_else(|| format!("state[{i}]"), |n| n.to_string())
+    }
+    /// The lateral velocity, as in the paper's Fig. 2.
+    fn plot_state_index(&self) -> usize {
+        4
+    }
+    fn action_label(&self, i: usize) -> String {
+        match i {
+            0 => "steering δ (normalised)".into(),
+            1 => "acceleration a (normalised)".into(),
+            _ => format!("action[{i}]"),
+        }
+    }
     fn obs_dim(&self) -> usize {
         self.cfg.obs_dim()
     }
