@@ -61,7 +61,8 @@ pub struct InfadpConfig {
     /// linearly from 0 to full weight. 0 (default) is the paper: full weight from the first
     /// update. On the vehicle task Table 8's λ1 closes every synapse of a seed's second ODE layer
     /// within the first 500 updates, before the return has shaped the policy, and that policy
-    /// never recovers (docs/results/table1.md); a ramp lets the return act first.
+    /// never recovers (docs/results/table1.md); a ramp lets the return act first (measured: no
+    /// collapse, but rougher policies than without it).
     pub penalty_warmup: f64,
 }
 
