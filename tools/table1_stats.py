@@ -6,7 +6,8 @@
 The first is scenarios/table1-vehicle.yaml (four nets + MPC), the second, optional,
 scenarios/table1-vehicle-warmup.yaml (SmODE with the penalty ramped in), shown as `smode+warmup`.
 Reads each run's result.csv (variant, noise, seed, tar, fluctuation, wall_s) and mpc.csv; prints
-markdown. Standard library only; std is the sample standard deviation (n - 1), as smode's summary.
+markdown. Standard library only; std is the population standard deviation (divide by n), as
+smode's own summary.md (metrics::mean_std).
 """
 import csv
 import glob
@@ -27,7 +28,7 @@ def results(grid, rename=None):
 
 def ms(xs):
     m = statistics.mean(xs)
-    s = statistics.stdev(xs) if len(xs) > 1 else 0.0
+    s = statistics.pstdev(xs)
     return m, s
 
 
@@ -68,6 +69,19 @@ def main():
         for lv in levels:
             c = cell.get((n, lv), [])
             vals.append(f"{100 * (statistics.mean(float(r['fluctuation']) for r in c) / base[lv] - 1):+.1f}%" if c else "")
+        print(f"| {n} | " + " | ".join(vals) + " |")
+
+    print("\nThe same with the median over seeds (one collapsed or chattering seed moves a mean of five):\n")
+    print("| net | " + " | ".join(f"{lv:g}" for lv in levels) + " |")
+    print("|---|" + "---|" * len(levels))
+    med = {lv: statistics.median(float(r["fluctuation"]) for r in cell[("mlp", lv)]) for lv in levels}
+    for n in nets:
+        if n == "mlp":
+            continue
+        vals = []
+        for lv in levels:
+            c = cell.get((n, lv), [])
+            vals.append(f"{100 * (statistics.median(float(r['fluctuation']) for r in c) / med[lv] - 1):+.1f}%" if c else "")
         print(f"| {n} | " + " | ".join(vals) + " |")
 
     print("\nPer seed at noise 0.2 (TAR / fluctuation):\n")
