@@ -7,8 +7,12 @@ env: walker2d
 net: smode
 algo: dsac
 seed: 0
-# "1 million training steps" (App. E), read as environment steps: with 8 interaction steps per
-# iteration that is 125 000 gradient updates. (It may also mean 1e6 iterations = 8e6 steps.)
+# "1 million training steps" (App. E; §4.1 gives 1 million as the MuJoCo average) is read as
+# 1M gradient updates (GOPS' "iterations", which its curves count; §4.1's 14 h per 1M-step MuJoCo
+# run suggests it too: ~50 ms per update, against ~400 ms for 125k). Within 1M environment steps
+# that means one environment step per update. Table 10's 8 interaction steps per iteration are the
+# other reading: --set dsac.env_steps_per_update=8 (125k updates in 1M steps), or
+# scenarios/walker2d-dsac-table10.yaml for the paper's full 8M-step protocol. docs/algorithms.md.
 steps: 1000000
 noise:
   kind: gaussian
@@ -34,7 +38,7 @@ dsac:
   buffer_size: 1000000
   warmup_steps: 10000     # "buffer warm-up size", filled with the initial stochastic policy
   random_steps: 0         # "initial random interaction steps"
-  env_steps_per_update: 8 # "interaction steps per iteration" 8, "network update times per iteration" 1
+  env_steps_per_update: 1 # 1M updates in 1M steps (above); Table 10's ratio is 8 per update
 nets:
   smode:
     input_hidden: [256, 256, 256]   # "hidden layers in input module"
@@ -53,5 +57,5 @@ nets:
     input_hidden: [256, 256, 256]
     input_activation: gelu
 eval:
-  interval: 20000         # GOPS: every 2500 iterations = 20 000 env steps at 8 steps per iteration
+  interval: 10000         # 10 episodes every 10k updates: under 5% of the run's time
   episodes: 10

@@ -353,11 +353,23 @@ fn walker2d_builtin_scenario_is_the_paper_dsac_setup() {
     .unwrap();
     assert_eq!(sc.algo_name(), "dsac");
     assert_eq!(sc.dsac.initial_alpha, 0.27);
-    assert_eq!(sc.dsac.env_steps_per_update, 8);
+    // 1M updates within the 1M environment steps (docs/algorithms.md).
+    assert_eq!((sc.steps, sc.dsac.env_steps_per_update), (1_000_000, 1));
     assert_eq!(sc.dsac.critic_hidden, vec![256, 256, 256]);
     assert_eq!(sc.nets.smode.neurons, vec![10, 6, 6]);
     assert_eq!(sc.nets.smode.input_hidden, vec![256, 256, 256]);
     assert_eq!((sc.nets.smode.lambda1, sc.nets.smode.lambda2), (1e-2, 1e-2));
+
+    // Table 10's literal ratio: 1M iterations of 8 environment steps and one update, over the
+    // same built-in settings.
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenarios")
+        .join("walker2d-dsac-table10.yaml");
+    let t10 = smode::scenario::Scenario::load(Some(&path), &[]).unwrap();
+    assert_eq!((t10.steps, t10.dsac.env_steps_per_update), (8_000_000, 8));
+    assert_eq!(t10.eval.interval, 20_000);
+    assert_eq!(t10.nets.smode.neurons, sc.nets.smode.neurons);
+    assert_eq!(t10.dsac.actor_lr, sc.dsac.actor_lr);
 }
 
 #[test]

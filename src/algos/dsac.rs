@@ -97,8 +97,9 @@ pub struct DsacConfig {
     /// Steps with uniform random actions at the start (Table 10 "initial random interaction
     /// steps": 0).
     pub random_steps: u64,
-    /// Environment steps per gradient update (Table 10: 8 interaction steps per iteration, 1
-    /// network update per iteration).
+    /// Environment steps per gradient update. Default 1: the paper's 1M training steps read as
+    /// 1M updates within 1M environment steps. Table 10's literal ratio is 8 interaction steps
+    /// per iteration with 1 update (docs/algorithms.md has both readings).
     pub env_steps_per_update: u64,
 }
 
@@ -125,7 +126,7 @@ impl Default for DsacConfig {
             buffer_size: 1_000_000,
             warmup_steps: 10_000,
             random_steps: 0,
-            env_steps_per_update: 8,
+            env_steps_per_update: 1,
         }
     }
 }
