@@ -59,6 +59,35 @@ fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// A tick label short enough that a 1M-step axis stays readable: 250000 → "250k", 1500000 →
+/// "1.5M", 0.00125 → "0.00125" (three significant digits below 1), no trailing zeros.
+pub fn tick_label(v: f64) -> String {
+    if !v.is_finite() {
+        return format!("{v}");
+    }
+    let a = v.abs();
+    let (x, suffix) = if a >= 1e6 {
+        (v / 1e6, "M")
+    } else if a >= 1e4 {
+        (v / 1e3, "k")
+    } else {
+        (v, "")
+    };
+    let decimals = if a > 0.0 && a < 1.0 {
+        (2 - a.log10().floor() as i32).clamp(0, 12) as usize
+    } else {
+        3
+    };
+    let mut s = format!("{x:.decimals$}");
+    if s.contains('.') {
+        s = s.trim_end_matches('0').trim_end_matches('.').to_string();
+    }
+    if s == "-0" {
+        s = "0".into();
+    }
+    s + suffix
+}
+
 /// Draw `panels` side by side, each `panel_w` × `h` pixels, and write the PNG to `path`.
 pub fn save_png(path: &std::path::Path, panels: &[Panel], panel_w: u32, h: u32) -> Result<()> {
     fonts();
@@ -89,6 +118,9 @@ pub fn save_png(path: &std::path::Path, panels: &[Panel], panel_w: u32, h: u32) 
                 .configure_mesh()
                 .x_desc(&panel.x_label)
                 .y_desc(&panel.y_label)
+                .x_labels(8)
+                .x_label_formatter(&|v| tick_label(*v))
+                .y_label_formatter(&|v| tick_label(*v))
                 .label_style(("sans-serif", 14))
                 .axis_desc_style(("sans-serif", 16))
                 .draw()
@@ -137,4 +169,30 @@ pub fn save_png(path: &std::path::Path, panels: &[Panel], panel_w: u32, h: u32) 
         wr.write_image_data(&buf).map_err(|e| perr(e.to_string()))?;
     }
     write_atomic(path, &png_bytes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tick_label;
+
+    #[test]
+    fn tick_labels_are_short() {
+        let cases = [
+            (0.0, "0"),
+            (-0.0, "0"),
+            (250_000.0, "250k"),
+            (1_000_000.0, "1M"),
+            (1_500_000.0, "1.5M"),
+            (12_500.0, "12.5k"),
+            (2_500.0, "2500"),
+            (-500.0, "-500"),
+            (0.25, "0.25"),
+            (0.00125, "0.00125"),
+            (0.30000000000000004, "0.3"),
+            (1.125, "1.125"),
+        ];
+        for (v, want) in cases {
+            assert_eq!(tick_label(v), want, "{v}");
+        }
+    }
 }
