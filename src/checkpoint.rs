@@ -315,6 +315,17 @@ pub fn head_for(algo: &str) -> crate::nets::Head {
 
 /// Load `<dir>/config.yaml` and `<dir>/checkpoints/<which>.safetensors` into a fresh actor.
 pub fn load_run(dir: &Path, which: &str) -> Result<TrainedRun> {
+    load_run_with(dir, which, &[])
+}
+
+/// [`load_run`] with `--set`-style overrides applied on top of the run's config.yaml, for
+/// settings that change how the same weights act (e.g. `nets.smode.reset_state_every_step`).
+/// An override that changes a shape fails the checkpoint load with its usual message.
+pub fn load_run_with(
+    dir: &Path,
+    which: &str,
+    overrides: &[(String, String)],
+) -> Result<TrainedRun> {
     if which != "last" && which != "best" {
         return Err(Error::config(format!(
             "--checkpoint {which}: use last or best"
@@ -339,7 +350,7 @@ pub fn load_run(dir: &Path, which: &str) -> Result<TrainedRun> {
             crate::rundir::CONFIG_FILE
         )));
     }
-    let scenario = crate::scenario::Scenario::load(Some(&cfg_path), &[])?;
+    let scenario = crate::scenario::Scenario::load(Some(&cfg_path), overrides)?;
     let path = dir
         .join(crate::rundir::CHECKPOINT_DIR)
         .join(format!("{which}.safetensors"));

@@ -196,6 +196,10 @@ pub struct EvalArgs {
     /// Which checkpoint: last or best.
     #[arg(long, default_value = "last")]
     pub checkpoint: String,
+    /// Zero the ODE state at every step (SmODE, LTC) instead of carrying it between steps: the
+    /// memoryless policy that the actor updates train. Results go to eval/<noise>-stateless/.
+    #[arg(long)]
+    pub stateless: bool,
     /// Evaluate a controller instead of a trained run: `mpc` (receding-horizon control on the
     /// task's model with noise-free observations, as the paper's baseline; needs --env).
     #[arg(long)]

@@ -546,6 +546,11 @@ fn cases() -> Vec<Case> {
             &["use last or best"],
         ),
         case(
+            "eval-stateless-mlp",
+            &["eval", "--run", "runs/lqr", "--stateless"],
+            &["--stateless", "mlp run", "drop --stateless"],
+        ),
+        case(
             "eval-negative-noise",
             &["eval", "--run", "runs/lqr", "--noise=-1"],
             &["noise level"],

@@ -338,6 +338,32 @@ fn smoke_every_algorithm_with_every_net() {
     let (_, ev) = read_csv(&dir.join("eval/gaussian-0/eval.csv"));
     let (a, b) = (num(&ev[0], "tar_mean"), num(&rows[1], "eval_tar"));
     assert!((a - b).abs() < 1e-9, "smode eval {a} vs training eval {b}");
+    // `--stateless` zeroes SmODE's ODE state at every step: the same weights act differently,
+    // and the result lands beside the carried-state one instead of over it.
+    train(
+        &[
+            "eval",
+            "--run",
+            dir.to_str().unwrap(),
+            "--episodes",
+            "1",
+            "--stateless",
+            "--quiet",
+        ],
+        tmp.path(),
+    );
+    let (_, st) = read_csv(&dir.join("eval/gaussian-0-stateless/eval.csv"));
+    let (_, ev2) = read_csv(&dir.join("eval/gaussian-0/eval.csv"));
+    assert_eq!(
+        num(&ev2[0], "tar_mean"),
+        a,
+        "the carried-state result was overwritten"
+    );
+    let s = num(&st[0], "tar_mean");
+    assert!(
+        s.is_finite() && (s - a).abs() > 1e-9,
+        "stateless {s} vs carried {a}"
+    );
 }
 
 /// `smode train --env walker2d --net smode` starts from scenarios/walker2d-dsac.yaml.

@@ -2,7 +2,7 @@ use anyhow::{Context, Result};
 use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
 
-use smode::checkpoint::load_run;
+use smode::checkpoint::load_run_with;
 use smode::envs::{LevelArg, NoiseKind, NoiseSpec, NoisyEnv};
 use smode::metrics::evaluate;
 use smode::params::sub_seed;
@@ -24,8 +24,17 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
         Some(d) => (d.clone(), false),
         None => (newest_run(&cli.runs_dir())?, true),
     };
+    // The actors with an ODE state read this flag; the others have nothing to zero.
+    let overrides: Vec<(String, String)> = if a.stateless {
+        ["smode", "ltc"]
+            .iter()
+            .map(|n| (format!("nets.{n}.reset_state_every_step"), "true".into()))
+            .collect()
+    } else {
+        Vec::new()
+    };
     // A failed load of the newest run says which run it was.
-    let run = match load_run(&dir, &a.checkpoint) {
+    let run = match load_run_with(&dir, &a.checkpoint, &overrides) {
         Ok(r) => r,
         Err(e) if newest => {
             return Err(anyhow::Error::new(e)
@@ -33,6 +42,13 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
         }
         Err(e) => return Err(e.into()),
     };
+    if a.stateless && !matches!(run.scenario.net.as_str(), "smode" | "ltc") {
+        anyhow::bail!(
+            "--stateless zeroes the ODE state of smode and ltc actors; {} is a {} run, drop --stateless",
+            dir.display(),
+            run.scenario.net
+        );
+    }
     let mut noise = run.scenario.noise.clone();
     if let Some(k) = &a.noise_kind {
         noise.kind = match k.as_str() {
@@ -66,9 +82,16 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
     let mut rng = ChaCha12Rng::seed_from_u64(sub_seed(seed, smode::algos::trainer::SEED_EVAL_ENV));
     let ev = evaluate(run.actor.as_ref(), &mut env, a.episodes, &mut rng)?;
 
-    let out_dir = dir
-        .join("eval")
-        .join(format!("{}-{}", noise.kind.as_str(), noise.level));
+    // One folder per (noise, checkpoint, state protocol), so no evaluation overwrites another;
+    // the default (last, carried) keeps the plain `<kind>-<level>` name.
+    let mut leaf = format!("{}-{}", noise.kind.as_str(), noise.level);
+    if a.checkpoint == "best" {
+        leaf.push_str("-best");
+    }
+    if a.stateless {
+        leaf.push_str("-stateless");
+    }
+    let out_dir = dir.join("eval").join(leaf);
     std::fs::create_dir_all(&out_dir).with_context(|| {
         format!(
             "cannot create {}; is the run directory writable?",
