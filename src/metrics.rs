@@ -110,9 +110,22 @@ pub fn evaluate(
     n: usize,
     rng: &mut ChaCha12Rng,
 ) -> Result<Evaluation> {
+    evaluate_with(actor, env, n, rng, true)
+}
+
+/// [`evaluate`], or with `carry = false` the recurrent state zeroed before every step: the
+/// memoryless function of the observation that the actor updates train (paper §3.1 zeroes the
+/// state in training and carries it in sampling). Identical for nets without a state.
+pub fn evaluate_with(
+    actor: &dyn Actor,
+    env: &mut NoisyEnv,
+    n: usize,
+    rng: &mut ChaCha12Rng,
+    carry: bool,
+) -> Result<Evaluation> {
     let mut policy = Policy::new(actor);
     run_episodes(env, n, rng, &mut |obs, _true_state, start| {
-        if start {
+        if start || !carry {
             policy.reset();
         }
         policy.act(obs)

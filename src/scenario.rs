@@ -90,6 +90,10 @@ pub struct EvalConfig {
     /// Evaluate every this many environment steps (0: only at the end).
     pub interval: u64,
     pub episodes: usize,
+    /// SmODE and LTC: also evaluate with the ODE state zeroed at every step (the memoryless
+    /// policy the actor updates train), in progress.csv's `*_stateless` columns. The carried-state
+    /// evaluation stays the run's TAR and picks the best checkpoint.
+    pub stateless: bool,
 }
 
 impl Default for EvalConfig {
@@ -97,6 +101,7 @@ impl Default for EvalConfig {
         EvalConfig {
             interval: 8_000,
             episodes: 10,
+            stateless: true,
         }
     }
 }

@@ -311,6 +311,16 @@ fn smoke_every_algorithm_with_every_net() {
             assert!(num(&rows[1], "updates") > 0.0, "{name}: no update ran");
             assert!(num(&rows[1], col).is_finite(), "{name}: {col}");
             assert!(num(&rows[1], "eval_tar").is_finite(), "{name}");
+            // Nets with an ODE state also log the memoryless evaluation; the others do not.
+            let stateful = net == "smode" || net == "ltc";
+            assert_eq!(
+                header.iter().any(|h| h == "eval_tar_stateless"),
+                stateful,
+                "{name}: {header:?}"
+            );
+            if stateful {
+                assert!(num(&rows[1], "eval_tar_stateless").is_finite(), "{name}");
+            }
             for ck in ["last", "best"] {
                 let p = dir.join(format!("checkpoints/{ck}.safetensors"));
                 let l = smode::checkpoint::load(&p).unwrap();
@@ -363,6 +373,12 @@ fn smoke_every_algorithm_with_every_net() {
     assert!(
         s.is_finite() && (s - a).abs() > 1e-9,
         "stateless {s} vs carried {a}"
+    );
+    // ... and it is the training loop's stateless column, episode for episode.
+    let t = num(&rows[1], "eval_tar_stateless");
+    assert!(
+        (s - t).abs() < 1e-9,
+        "eval --stateless {s} vs progress.csv {t}"
     );
 }
 

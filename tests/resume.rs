@@ -338,6 +338,66 @@ fn resume_refuses_changes_and_finished_runs() {
     assert_eq!(steps_column(&cwd.join("runs/r")), vec![200, 400, 600, 800]);
 }
 
+/// SmODE runs log a stateless evaluation beside the carried one; a run whose progress.csv was
+/// written before those columns existed resumes in its own layout instead of being refused.
+#[test]
+fn resume_keeps_a_progress_csv_without_the_stateless_columns() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cwd = tmp.path();
+    let args = with_name(
+        &[
+            "--env",
+            "lqr",
+            "--net",
+            "smode",
+            "--steps",
+            "400",
+            "--set",
+            "eval.interval=200",
+            "--set",
+            "eval.episodes=2",
+        ],
+        "r",
+    );
+    ok(&smode(&args, cwd), "short smode run");
+    let csv = cwd.join("runs/r/progress.csv");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let n = header.len();
+    assert_eq!(
+        &header[n - 4..],
+        &[
+            "eval_tar_stateless",
+            "eval_tar_stateless_std",
+            "eval_fluctuation_stateless",
+            "eval_fluctuation_stateless_std"
+        ]
+    );
+    // What an older smode wrote: the same rows without the last four columns.
+    let old: String = text
+        .lines()
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            assert_eq!(f.len(), n, "{l}");
+            f[..n - 4].join(",") + "\n"
+        })
+        .collect();
+    std::fs::write(&csv, &old).unwrap();
+    let o = smode(
+        &[
+            "--out", "runs", "--quiet", "train", "--resume", "runs/r", "--steps", "600",
+        ],
+        cwd,
+    );
+    ok(&o, "resume of an old-layout run");
+    let after = std::fs::read_to_string(&csv).unwrap();
+    assert!(after.starts_with(&old), "the old rows changed:\n{after}");
+    let lines: Vec<&str> = after.lines().collect();
+    assert_eq!(lines.len(), 4, "{after}");
+    assert_eq!(lines[3].split(',').count(), n - 4, "{after}");
+    assert!(lines[3].starts_with("600,"), "{after}");
+}
+
 /// Issue #5, item 4: the same seed reproduces the first 10k steps of progress.csv (one thread)
 /// on Walker2d with DSAC-T: updates start at step 1000 so most of the 10k steps train.
 #[test]

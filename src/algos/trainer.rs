@@ -28,7 +28,7 @@ use super::offpolicy::{explore_action, make_agent};
 use super::replay::Replay;
 use crate::checkpoint::{self, Header};
 use crate::envs::NoisyEnv;
-use crate::metrics::evaluate;
+use crate::metrics::{evaluate, evaluate_with};
 use crate::params::{rng_from_json, rng_to_json, sub_seed};
 use crate::progress::Progress;
 use crate::rundir::{CHECKPOINT_DIR, PROGRESS_FILE, write_atomic};
@@ -55,10 +55,20 @@ pub struct TrainOutcome {
 pub struct ProgressLog {
     path: PathBuf,
     rows: Vec<String>,
+    /// The rows carry the four `*_stateless` evaluation columns.
+    stateless: bool,
 }
 
+/// progress.csv's extra columns for nets with an ODE state ([`crate::scenario::EvalConfig`]).
+pub const STATELESS_COLUMNS: [&str; 4] = [
+    "eval_tar_stateless",
+    "eval_tar_stateless_std",
+    "eval_fluctuation_stateless",
+    "eval_fluctuation_stateless_std",
+];
+
 impl ProgressLog {
-    fn header(metric_names: &[&str]) -> String {
+    fn header(metric_names: &[&str], stateless: bool) -> String {
         let mut header = vec![
             "step",
             "wall_s",
@@ -74,21 +84,27 @@ impl ProgressLog {
             "eval_fluctuation",
             "eval_fluctuation_std",
         ]);
+        if stateless {
+            header.extend_from_slice(&STATELESS_COLUMNS);
+        }
         header.join(",")
     }
 
-    fn new(dir: &Path, metric_names: &[&str]) -> Self {
+    fn new(dir: &Path, metric_names: &[&str], stateless: bool) -> Self {
         ProgressLog {
             path: dir.join(PROGRESS_FILE),
-            rows: vec![Self::header(metric_names)],
+            rows: vec![Self::header(metric_names, stateless)],
+            stateless,
         }
     }
 
     /// The rows of an interrupted run up to `step`; later rows (evaluated after the checkpoint
-    /// the run resumes from) are dropped, so no step appears twice.
-    fn resume(dir: &Path, metric_names: &[&str], step: u64) -> Result<Self> {
+    /// the run resumes from) are dropped, so no step appears twice. A file written with or
+    /// without the stateless columns keeps its own layout (runs from before they existed resume).
+    fn resume(dir: &Path, metric_names: &[&str], step: u64, stateless: bool) -> Result<Self> {
         let path = dir.join(PROGRESS_FILE);
-        let header = Self::header(metric_names);
+        let mut stateless = stateless;
+        let mut header = Self::header(metric_names, stateless);
         let text = match std::fs::read_to_string(&path) {
             Ok(t) => t,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
@@ -98,10 +114,15 @@ impl ProgressLog {
         if let Some(first) = lines.next()
             && first != header
         {
-            return Err(Error::config(format!(
-                "{} has another header than this run writes; it belongs to another algorithm",
-                path.display()
-            )));
+            let other = Self::header(metric_names, !stateless);
+            if first == other {
+                (header, stateless) = (other, !stateless);
+            } else {
+                return Err(Error::config(format!(
+                    "{} has another header than this run writes; it belongs to another algorithm",
+                    path.display()
+                )));
+            }
         }
         let mut rows = vec![header];
         for line in lines {
@@ -117,7 +138,11 @@ impl ProgressLog {
                 }
             }
         }
-        Ok(ProgressLog { path, rows })
+        Ok(ProgressLog {
+            path,
+            rows,
+            stateless,
+        })
     }
     fn push(&mut self, fields: &[String]) -> Result<()> {
         self.rows.push(fields.join(","));
@@ -168,14 +193,15 @@ pub struct Counters {
 }
 
 impl Recorder {
-    pub fn new(dir: &Path, metric_names: &[&str], header: Header) -> Result<Self> {
+    /// `stateless`: also evaluate with the recurrent state zeroed every step (nets with a state).
+    pub fn new(dir: &Path, metric_names: &[&str], header: Header, stateless: bool) -> Result<Self> {
         let ckpt_dir = dir.join(CHECKPOINT_DIR);
         std::fs::create_dir_all(&ckpt_dir).map_err(|source| Error::Write {
             path: ckpt_dir.clone(),
             source,
         })?;
         Ok(Recorder {
-            log: ProgressLog::new(dir, metric_names),
+            log: ProgressLog::new(dir, metric_names, stateless),
             ckpt_dir,
             header,
             start: Instant::now(),
@@ -190,12 +216,13 @@ impl Recorder {
         dir: &Path,
         metric_names: &[&str],
         header: Header,
+        stateless: bool,
         step: u64,
         best_tar: f64,
         wall_s: f64,
     ) -> Result<Self> {
-        let mut rec = Recorder::new(dir, metric_names, header)?;
-        rec.log = ProgressLog::resume(dir, metric_names, step)?;
+        let mut rec = Recorder::new(dir, metric_names, header, stateless)?;
+        rec.log = ProgressLog::resume(dir, metric_names, step, stateless)?;
         rec.best_tar = best_tar;
         rec.start = Instant::now()
             .checked_sub(Duration::from_secs_f64(wall_s.max(0.0)))
@@ -270,6 +297,18 @@ impl Recorder {
             fmt(ev.fluct),
             fmt(ev.fluct_std),
         ]);
+        if self.log.stateless {
+            // The same episodes (seeds), so the two columns differ only by the state protocol.
+            let mut rng = ChaCha12Rng::seed_from_u64(sub_seed(sc.seed, SEED_EVAL_ENV));
+            eval_env.reseed_noise(sub_seed(sc.seed, SEED_EVAL_NOISE));
+            let st = evaluate_with(actor, eval_env, sc.eval.episodes, &mut rng, false)?;
+            row.extend([
+                fmt(st.tar),
+                fmt(st.tar_std),
+                fmt(st.fluct),
+                fmt(st.fluct_std),
+            ]);
+        }
         // The row first: a crash before the checkpoints are written resumes from the previous
         // checkpoint, which drops this row and evaluates again; never the other way round.
         self.log.push(&row)?;
@@ -386,6 +425,7 @@ pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<Trai
     let (mut agent, lc) = make_agent(sc, algo, obs_dim, act_dim)?;
     let names = agent.metric_names();
     let head = agent.actor().head();
+    let stateless = sc.eval.stateless && agent.actor().state_dim() > 0;
     // Model-free algorithms do not store the true simulator state (state_dim 0).
     let state_dim = if agent.needs_true_state() {
         envs.state_dim()
@@ -454,7 +494,7 @@ pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<Trai
         }
         let best = s["best_tar"].as_f64().unwrap_or(f64::NEG_INFINITY);
         let wall = s["wall_s"].as_f64().unwrap_or(0.0);
-        Recorder::resume(dir, names, header, t, best, wall)?
+        Recorder::resume(dir, names, header, stateless, t, best, wall)?
     } else {
         if !opts.save_buffer && !opts.quiet && sc.steps > 100_000 {
             eprintln!(
@@ -462,7 +502,7 @@ pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<Trai
                 replay.bytes_at_capacity() as f64 / 1e6
             );
         }
-        Recorder::new(dir, names, header)?
+        Recorder::new(dir, names, header, stateless)?
     };
 
     let ckpt_dir = rec.checkpoint_dir().to_path_buf();
