@@ -17,6 +17,22 @@ pub struct Curve {
 /// Parse `progress.csv` text (any algorithm's columns; found by name). `origin` names the file
 /// in errors.
 pub fn parse(label: &str, text: &str, origin: &str) -> Result<Curve> {
+    parse_columns(label, text, origin, "")
+}
+
+/// The stateless evaluation columns of a SmODE/LTC run (`eval_tar_stateless`, …), if it has them.
+pub fn parse_stateless(label: &str, text: &str, origin: &str) -> Option<Curve> {
+    let header = text.lines().next().unwrap_or_default();
+    header
+        .split(',')
+        .any(|h| h == "eval_tar_stateless")
+        .then(|| parse_columns(label, text, origin, "_stateless").ok())
+        .flatten()
+}
+
+/// `suffix` "" reads eval_tar, eval_tar_std, …; "_stateless" reads eval_tar_stateless,
+/// eval_tar_stateless_std, ….
+fn parse_columns(label: &str, text: &str, origin: &str, suffix: &str) -> Result<Curve> {
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
     let col = |name: &str| {
@@ -28,10 +44,10 @@ pub fn parse(label: &str, text: &str, origin: &str) -> Result<Curve> {
     };
     let idx = [
         col("step")?,
-        col("eval_tar")?,
-        col("eval_tar_std")?,
-        col("eval_fluctuation")?,
-        col("eval_fluctuation_std")?,
+        col(&format!("eval_tar{suffix}"))?,
+        col(&format!("eval_tar{suffix}_std"))?,
+        col(&format!("eval_fluctuation{suffix}"))?,
+        col(&format!("eval_fluctuation{suffix}_std"))?,
     ];
     let mut points = Vec::new();
     for line in lines {
@@ -83,4 +99,23 @@ pub fn draw(curves: &[Curve], path: &Path) -> Result<()> {
         },
     ];
     save_png(path, &panels, 640, 420)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stateless_columns_are_a_second_curve_only_where_present() {
+        let old =
+            "step,eval_tar,eval_tar_std,eval_fluctuation,eval_fluctuation_std\n10,1,0.5,0.2,0.1\n";
+        assert!(parse_stateless("s", old, "p").is_none());
+        let new = "step,eval_tar,eval_tar_std,eval_fluctuation,eval_fluctuation_std,\
+                   eval_tar_stateless,eval_tar_stateless_std,eval_fluctuation_stateless,\
+                   eval_fluctuation_stateless_std\n10,1,0.5,0.2,0.1,3,0.25,0.05,0.01\n";
+        let c = parse(" c", new, "p").unwrap();
+        assert_eq!(c.points, vec![[10.0, 1.0, 0.5, 0.2, 0.1]]);
+        let s = parse_stateless("s", new, "p").unwrap();
+        assert_eq!(s.points, vec![[10.0, 3.0, 0.25, 0.05, 0.01]]);
+    }
 }

@@ -156,8 +156,13 @@ impl ProgressLog {
     fn plot(&self) -> Result<()> {
         let text = self.rows.join("\n");
         let origin = self.path.display().to_string();
-        let curve = crate::curves::parse("eval", &text, &origin)?;
-        crate::curves::draw(&[curve], &self.path.with_file_name("progress.png"))
+        let mut curves = vec![crate::curves::parse("eval", &text, &origin)?];
+        curves.extend(crate::curves::parse_stateless(
+            "eval, state zeroed every step",
+            &text,
+            &origin,
+        ));
+        crate::curves::draw(&curves, &self.path.with_file_name("progress.png"))
     }
 }
 
