@@ -53,6 +53,10 @@ pub struct PlotArgs {
     /// Figure path (default: <run>/progress.png for one run; required for several).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Leave out the state-zeroed evaluation curves of SmODE/LTC runs (drawn by default, as
+    /// training draws them in progress.png).
+    #[arg(long)]
+    pub carried_only: bool,
 }
 
 #[derive(Args, Debug)]

@@ -30,6 +30,22 @@ pub fn parse_stateless(label: &str, text: &str, origin: &str) -> Option<Curve> {
         .flatten()
 }
 
+/// The curves a run's `progress.csv` gives: its evaluation, and for SmODE/LTC runs with the
+/// `*_stateless` columns (unless `carried_only`) the same episodes with the state zeroed at
+/// every step, labelled `<label>, state zeroed every step`. Training draws `progress.png` from
+/// exactly these (label "eval"), so `smode plot` of one run redraws the same figure.
+pub fn run_curves(label: &str, text: &str, origin: &str, carried_only: bool) -> Result<Vec<Curve>> {
+    let mut curves = vec![parse(label, text, origin)?];
+    if !carried_only {
+        curves.extend(parse_stateless(
+            &format!("{label}, state zeroed every step"),
+            text,
+            origin,
+        ));
+    }
+    Ok(curves)
+}
+
 /// `suffix` "" reads eval_tar, eval_tar_std, …; "_stateless" reads eval_tar_stateless,
 /// eval_tar_stateless_std, ….
 fn parse_columns(label: &str, text: &str, origin: &str, suffix: &str) -> Result<Curve> {

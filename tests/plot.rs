@@ -44,6 +44,28 @@ fn training_draws_progress_png_and_plot_overlays_runs() {
             (1280, 420)
         );
     }
+    // One run: `smode plot` redraws exactly the figure training wrote, the SmODE run's
+    // state-zeroed curve included; --carried-only leaves that curve out.
+    for name in ["a", "b"] {
+        let png = cwd.join(format!("runs/{name}/progress.png"));
+        let trained = std::fs::read(&png).unwrap();
+        std::fs::remove_file(&png).unwrap();
+        let dir = format!("runs/{name}");
+        let o = smode(&["plot", "--run", &dir], cwd);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(
+            std::fs::read(&png).unwrap() == trained,
+            "{name}: plot differs"
+        );
+        let o = smode(
+            &["plot", "--run", &dir, "--carried-only", "--out", "c.png"],
+            cwd,
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let carried = std::fs::read(cwd.join("c.png")).unwrap();
+        // Only the SmODE run has a second curve to leave out.
+        assert_eq!(carried == trained, name == "a", "{name}: --carried-only");
+    }
     let o = smode(
         &[
             "plot", "--run", "runs/a", "--run", "runs/b", "--out", "both.png",

@@ -156,12 +156,7 @@ impl ProgressLog {
     fn plot(&self) -> Result<()> {
         let text = self.rows.join("\n");
         let origin = self.path.display().to_string();
-        let mut curves = vec![crate::curves::parse("eval", &text, &origin)?];
-        curves.extend(crate::curves::parse_stateless(
-            "eval, state zeroed every step",
-            &text,
-            &origin,
-        ));
+        let curves = crate::curves::run_curves("eval", &text, &origin, false)?;
         crate::curves::draw(&curves, &self.path.with_file_name("progress.png"))
     }
 }

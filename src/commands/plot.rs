@@ -22,14 +22,20 @@ pub fn run(cli: &Cli, a: &PlotArgs) -> Result<()> {
         }
         let text = std::fs::read_to_string(&csv)
             .with_context(|| format!("cannot read {}", csv.display()))?;
-        let label = dir
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_else(|| dir.display().to_string());
-        curves.push(smode::curves::parse(
+        // One run is labelled as training labels its own progress.png, so that the default
+        // --out redraws the same figure; overlays name each run by its directory.
+        let label = match a.run.len() {
+            1 => "eval".to_string(),
+            _ => dir
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_else(|| dir.display().to_string()),
+        };
+        curves.extend(smode::curves::run_curves(
             &label,
             &text,
             &csv.display().to_string(),
+            a.carried_only,
         )?);
     }
     smode::curves::draw(&curves, &out)?;
