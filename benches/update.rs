@@ -48,6 +48,8 @@ fn main() -> anyhow::Result<()> {
                 rew: Tensor::randn(0f32, 1.0, b, &dev)?,
                 next_obs: Tensor::randn(0f32, 1.0, (b, obs_dim), &dev)?,
                 done: Tensor::zeros(b, DType::F32, &dev)?,
+                hid: None,
+                next_hid: None,
             };
             let mut times = Vec::new();
             for i in 0..iters + 4 {

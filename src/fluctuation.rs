@@ -13,6 +13,8 @@ use crate::control::mpc::Controller;
 use crate::envs::{Env, NoiseSpec, NoisyEnv};
 use crate::metrics::{Policy, fluctuation, mean_std};
 use crate::nets::Actor;
+use crate::nets::retention::{LayerRetention, RetentionMeter};
+use candle_core::{Device, Tensor};
 
 #[derive(Debug, Clone)]
 pub struct StepRow {
@@ -29,6 +31,9 @@ pub struct Trace {
     pub returns: Vec<f64>,
     pub fluctuations: Vec<f64>,
     pub high_freq_share: Vec<f64>,
+    /// Retention and time constant of each state layer along the episodes (recurrent actors;
+    /// empty otherwise), see [`crate::nets::retention`].
+    pub retention: Vec<LayerRetention>,
 }
 
 /// Share of the de-meaned sequence's energy above `cutoff` cycles per step.
@@ -65,12 +70,25 @@ pub fn trace(
     cutoff: f64,
 ) -> Result<Trace> {
     let mut policy = Policy::new(actor);
-    trace_with(env, noise, episodes, seed, cutoff, &mut |obs, _, start| {
+    let mut meter = RetentionMeter::for_actor(actor);
+    let mut tr = trace_with(env, noise, episodes, seed, cutoff, &mut |obs, _, start| {
         if start {
             policy.reset();
         }
+        if !meter.is_empty() {
+            let x = Tensor::from_vec(
+                obs.iter().map(|&v| v as f32).collect::<Vec<f32>>(),
+                (1, obs.len()),
+                &Device::Cpu,
+            )?;
+            meter.observe(actor, &x, policy.state())?;
+        }
         policy.act(obs)
-    })
+    })?;
+    if !meter.is_empty() {
+        tr.retention = meter.layers();
+    }
+    Ok(tr)
 }
 
 /// Roll a model-based controller (it reads the true state) for `episodes` noise-free episodes,
@@ -155,6 +173,7 @@ fn trace_with(
         returns,
         fluctuations: fls,
         high_freq_share: hfs,
+        retention: Vec::new(),
     })
 }
 

@@ -10,6 +10,7 @@ use rand_chacha::ChaCha12Rng;
 
 use crate::Result;
 use crate::envs::{Env, NoisyEnv};
+use crate::nets::retention::{LayerRetention, RetentionMeter};
 use crate::nets::{Actor, Head};
 
 /// Mean and population standard deviation.
@@ -63,6 +64,11 @@ impl<'a> Policy<'a> {
     /// Episode start: the recurrent state goes back to zero.
     pub fn reset(&mut self) {
         self.state = None;
+    }
+
+    /// The state the next [`Policy::act`] starts from (None: zero).
+    pub fn state(&self) -> Option<&Tensor> {
+        self.state.as_ref()
     }
 
     /// Deterministic action in [-1, 1] (tanh of the mean for Gaussian heads).
@@ -132,6 +138,59 @@ pub fn evaluate_with(
     })
 }
 
+/// How much a recurrent policy filters, measured along one evaluation (docs/metrics.md).
+pub struct FilterReport {
+    /// The same episodes with the state zeroed before every step.
+    pub stateless: Evaluation,
+    /// Retention and time constant of each state layer along the carried episodes.
+    pub layers: Vec<LayerRetention>,
+}
+
+/// [`evaluate`] for an actor with a state, plus its [`FilterReport`]: the carried evaluation
+/// (identical to [`evaluate`]'s, the retention measurement draws nothing), then the same
+/// episodes stateless. `rng` is cloned so both see the same initial states.
+pub fn evaluate_filter(
+    actor: &dyn Actor,
+    env: &mut NoisyEnv,
+    n: usize,
+    rng: &mut ChaCha12Rng,
+    noise_seed: u64,
+) -> Result<(Evaluation, Option<FilterReport>)> {
+    let rng0 = rng.clone();
+    let mut policy = Policy::new(actor);
+    let mut meter = RetentionMeter::for_actor(actor);
+    env.reseed_noise(noise_seed);
+    let ev = run_episodes(env, n, rng, &mut |obs, _true_state, start| {
+        if start {
+            policy.reset();
+        }
+        if !meter.is_empty() {
+            meter.observe(actor, &obs_tensor(obs)?, policy.state())?;
+        }
+        policy.act(obs)
+    })?;
+    if meter.is_empty() {
+        return Ok((ev, None));
+    }
+    env.reseed_noise(noise_seed);
+    let stateless = evaluate_with(actor, env, n, &mut rng0.clone(), false)?;
+    Ok((
+        ev,
+        Some(FilterReport {
+            stateless,
+            layers: meter.layers(),
+        }),
+    ))
+}
+
+fn obs_tensor(obs: &[f64]) -> candle_core::Result<Tensor> {
+    Tensor::from_vec(
+        obs.iter().map(|&v| v as f32).collect::<Vec<f32>>(),
+        (1, obs.len()),
+        &Device::Cpu,
+    )
+}
+
 /// Run `n` episodes of `env`, acting with `act(observation, true state, episode start)`, and
 /// summarise them: the one episode loop behind every evaluation (policies and controllers).
 pub fn run_episodes(
@@ -182,8 +241,19 @@ pub fn run_episodes(
 
 /// `eval.csv`: one row summarising an evaluation.
 pub fn eval_csv(noise: &crate::envs::NoiseSpec, ev: &Evaluation) -> Result<String> {
+    eval_csv_with(noise, ev, None)
+}
+
+/// `eval.csv` with the filter diagnostics of a recurrent actor as extra columns: the stateless
+/// TAR and fluctuation of the same episodes, carried over stateless fluctuation, and per state
+/// layer its retention and time constant in steps (`retention_l1`, `tau_steps_l1`, ...).
+pub fn eval_csv_with(
+    noise: &crate::envs::NoiseSpec,
+    ev: &Evaluation,
+    filter: Option<&FilterReport>,
+) -> Result<String> {
     let mut w = csv::Writer::from_writer(vec![]);
-    w.write_record([
+    let mut header: Vec<String> = [
         "noise_kind",
         "noise_level",
         "episodes",
@@ -191,8 +261,11 @@ pub fn eval_csv(noise: &crate::envs::NoiseSpec, ev: &Evaluation) -> Result<Strin
         "tar_std",
         "fluctuation_mean",
         "fluctuation_std",
-    ])?;
-    w.write_record([
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let mut row = vec![
         noise.kind.as_str().to_string(),
         noise.level.to_string(),
         ev.episodes.len().to_string(),
@@ -200,7 +273,28 @@ pub fn eval_csv(noise: &crate::envs::NoiseSpec, ev: &Evaluation) -> Result<Strin
         ev.tar_std.to_string(),
         ev.fluct.to_string(),
         ev.fluct_std.to_string(),
-    ])?;
+    ];
+    if let Some(f) = filter {
+        header.extend(
+            [
+                "tar_stateless_mean",
+                "fluctuation_stateless_mean",
+                "fluctuation_carried_over_stateless",
+            ]
+            .map(String::from),
+        );
+        row.push(f.stateless.tar.to_string());
+        row.push(f.stateless.fluct.to_string());
+        row.push((ev.fluct / f.stateless.fluct).to_string());
+        for (i, l) in f.layers.iter().enumerate() {
+            header.push(format!("retention_l{}", i + 1));
+            header.push(format!("tau_steps_l{}", i + 1));
+            row.push(l.retention.to_string());
+            row.push(l.tau_steps.to_string());
+        }
+    }
+    w.write_record(&header)?;
+    w.write_record(&row)?;
     Ok(String::from_utf8(
         w.into_inner()
             .map_err(|e| csv::Error::from(e.into_error()))?,

@@ -29,6 +29,8 @@ struct Slot {
     reset_rng: ChaCha12Rng,
     obs: Vec<f64>,
     ep_ret: f64,
+    /// `obs` is the first observation of an episode.
+    fresh: bool,
 }
 
 /// What one environment step gave, as the replay buffer stores it.
@@ -40,12 +42,20 @@ pub struct Transition {
     pub reward: f64,
     pub next_obs: Vec<f64>,
     pub terminated: bool,
+    /// The recurrent actor state the policy read at `obs` and the one it produced there (empty
+    /// for stateless actors and for uniform random actions, which run no actor: zero state).
+    pub hid: Vec<f32>,
+    pub next_hid: Vec<f32>,
+    /// `obs` opened its episode.
+    pub episode_start: bool,
 }
 
 pub struct Envs {
     slots: Vec<Slot>,
     /// Recurrent actor state of every environment [N, S]; None is the zero state.
     state: Option<Tensor>,
+    /// Rows of the state before and after the last policy forward, for the next transitions.
+    acted: Option<(Vec<Vec<f32>>, Vec<Vec<f32>>)>,
     pool: Option<rayon::ThreadPool>,
     obs_dim: usize,
     act_dim: usize,
@@ -83,6 +93,7 @@ impl Envs {
                 reset_rng,
                 obs,
                 ep_ret: 0.0,
+                fresh: true,
             });
         }
         let (obs_dim, act_dim, state_dim) = {
@@ -105,6 +116,7 @@ impl Envs {
         Ok(Envs {
             slots,
             state: None,
+            acted: None,
             pool,
             obs_dim,
             act_dim,
@@ -146,6 +158,17 @@ impl Envs {
             .collect();
         let x = Tensor::from_vec(flat, (n, self.obs_dim), &Device::Cpu)?;
         let out = actor.forward(&x, self.state.as_ref(), false)?;
+        let rows = |t: &Tensor| t.to_dtype(DType::F32)?.to_vec2::<f32>();
+        self.acted = match &out.state {
+            Some(next) => {
+                let prev = match &self.state {
+                    Some(s) => rows(s)?,
+                    None => vec![vec![0f32; actor.state_dim()]; n],
+                };
+                Some((prev, rows(next)?))
+            }
+            None => None,
+        };
         self.state = out.state.map(|s| s.detach());
         Ok(out.params.to_dtype(DType::F64)?.to_vec2::<f64>()?)
     }
@@ -159,6 +182,7 @@ impl Envs {
         with_true_state: bool,
     ) -> Result<Vec<Transition>> {
         type Outcome = (Transition, Option<f64>, bool);
+        let (mut hids, mut next_hids) = self.acted.take().unwrap_or_default();
         let run = |slot: &mut Slot, action: &Vec<f64>| -> Result<Outcome> {
             let true_state = if with_true_state {
                 slot.env.inner.true_state()
@@ -170,10 +194,12 @@ impl Envs {
             slot.ep_ret += step.reward;
             let mut finished = None;
             let obs = std::mem::replace(&mut slot.obs, step.obs.clone());
+            let episode_start = std::mem::replace(&mut slot.fresh, false);
             if step.terminated || step.truncated {
                 finished = Some(slot.ep_ret);
                 slot.ep_ret = 0.0;
                 slot.obs = slot.env.reset(&mut slot.reset_rng);
+                slot.fresh = true;
             }
             let tr = Transition {
                 obs,
@@ -182,6 +208,9 @@ impl Envs {
                 reward: step.reward,
                 next_obs: step.obs,
                 terminated: step.terminated,
+                hid: Vec::new(),
+                next_hid: Vec::new(),
+                episode_start,
             };
             Ok((tr, finished, fault))
         };
@@ -202,8 +231,12 @@ impl Envs {
         };
         let mut out = Vec::with_capacity(k);
         let mut ended = Vec::new();
+        hids.resize(k, Vec::new());
+        next_hids.resize(k, Vec::new());
         for (i, r) in results.into_iter().enumerate() {
-            let (tr, finished, fault) = r?;
+            let (mut tr, finished, fault) = r?;
+            tr.hid = std::mem::take(&mut hids[i]);
+            tr.next_hid = std::mem::take(&mut next_hids[i]);
             self.faults += u64::from(fault);
             if let Some(ret) = finished {
                 self.last_return = ret;
@@ -246,6 +279,7 @@ impl Envs {
                     "snapshot": s.env.snapshot(),
                     "obs": s.obs,
                     "ep_ret": s.ep_ret,
+                    "fresh": s.fresh,
                     "reset_rng": rng_to_json(&s.reset_rng),
                     "noise_rng": rng_to_json(s.env.noise_rng()),
                 })
@@ -283,6 +317,8 @@ impl Envs {
             slot.ep_ret = sv["ep_ret"]
                 .as_f64()
                 .ok_or_else(|| bad("envs.slots.ep_ret"))?;
+            // Absent in checkpoints from before episode links: a mid-episode continuation.
+            slot.fresh = sv["fresh"].as_bool().unwrap_or(false);
             slot.reset_rng = rng_from_json(&sv["reset_rng"], "env reset").map_err(Error::config)?;
             slot.env.set_noise_rng(
                 rng_from_json(&sv["noise_rng"], "obs noise").map_err(Error::config)?,

@@ -40,7 +40,7 @@ use rand_chacha::ChaCha12Rng;
 use serde::{Deserialize, Serialize};
 
 use super::offpolicy::{
-    ActorOptim, LoopConfig, OffPolicyAgent, TwinCritic, backward_detached, check_finite,
+    ActorOptim, ActorState, LoopConfig, OffPolicyAgent, TwinCritic, backward_detached, check_finite,
     check_loop, check_lr, check_nonneg, check_positive, check_unit, normal_tensor, restore_adam,
     restore_vars, rng_extra, rng_from_extra, save_adam, scalar, tanh_gauss, u64_from_extra,
     var_tensors,
@@ -101,6 +101,14 @@ pub struct DsacConfig {
     /// 1M updates within 1M environment steps. Table 10's literal ratio is 8 interaction steps
     /// per iteration with 1 update (docs/algorithms.md has both readings).
     pub env_steps_per_update: u64,
+    /// Recurrent actor state (SmODE, LTC) in updates: `stored` starts the actor from the state
+    /// the acting policy held at each replayed observation (R2D2's stored state), `zero` from
+    /// the zero state for every sample (paper §3.1). docs/algorithms.md.
+    pub actor_state: ActorState,
+    /// With `stored`: re-run the current actor (no gradient) over up to this many preceding
+    /// observations of the same episode, from the state stored at the first of them, to refresh
+    /// the stale stored state (R2D2's burn-in; 0: use the stored state as it is).
+    pub burn_in: usize,
 }
 
 impl Default for DsacConfig {
@@ -127,6 +135,8 @@ impl Default for DsacConfig {
             warmup_steps: 10_000,
             random_steps: 0,
             env_steps_per_update: 1,
+            actor_state: ActorState::Stored,
+            burn_in: 0,
         }
     }
 }
@@ -139,6 +149,8 @@ impl DsacConfig {
             warmup_steps: self.warmup_steps,
             random_steps: self.random_steps,
             env_steps_per_update: self.env_steps_per_update,
+            actor_state: self.actor_state,
+            burn_in: self.burn_in,
         }
     }
 
@@ -362,7 +374,7 @@ impl Dsac {
         let rew = (&b.rew * c.reward_scale)?;
 
         // Targets from the target policy and the target critics (constants).
-        let next = self.actor_target.forward(&b.next_obs, None, true)?;
+        let next = self.actor_target.forward(&b.next_obs, b.next_hid.as_ref(), true)?;
         let eps_next = normal_tensor(&mut self.rng, &[n, self.act_dim])?;
         let (a_next, logp_next) = tanh_gauss(&next.params, &eps_next)?;
         let (q_next, s_next) =
@@ -399,7 +411,7 @@ impl Dsac {
         // Actor and α (delay iterations only), from the same pre-update weights.
         let mut total = loss_z;
         if policy_step {
-            let pi = self.actor.forward(&b.obs, None, true)?;
+            let pi = self.actor.forward(&b.obs, b.hid.as_ref(), true)?;
             let eps = normal_tensor(&mut self.rng, &[n, self.act_dim])?;
             let (a_new, logp) = tanh_gauss(&pi.params, &eps)?;
             let q_new = mean_and_std(&self.critic.forward(&b.obs, &a_new, true)?)?.0;

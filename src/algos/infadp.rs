@@ -12,14 +12,18 @@
 
 use std::collections::HashMap;
 
-use candle_core::{DType, Device, Module, Tensor};
+use candle_core::{DType, Module, Tensor};
 use candle_nn::VarMap;
 use serde::{Deserialize, Serialize};
 
+use rand::SeedableRng;
+use rand_chacha::ChaCha12Rng;
+
+use super::offpolicy::ActorOptim;
 use super::replay::Batch;
 use super::{hard_copy, soft_update};
 use crate::Result;
-use crate::envs::Model;
+use crate::envs::{Model, NoiseSpec};
 use crate::nets::layers::{Activation, Trunk, linear};
 use crate::nets::{Actor, Head, NetsConfig, build_actor};
 use crate::optim::Adam;
@@ -49,6 +53,12 @@ pub struct InfadpConfig {
     /// for every sample in training), or `carry` it from model step to model step (starting at
     /// zero), so the rollout sees the filter dynamics the deployed policy has.
     pub rollout_state: RolloutState,
+    /// Observation noise inside the model rollout: `false` (GOPS) adds noise only to o_0 (the
+    /// replayed observation, noisy as the environment gave it); `true` adds the run's noise kind
+    /// and level to every predicted observation o_1..o_N as well, the policy's and V'(o_N)'s
+    /// input alike (paper §4.2: "noise is added to all states"). Only then does the objective
+    /// credit a filtering actor for the noise it removes, not only charge it for its lag.
+    pub rollout_noise: bool,
     /// With `rollout_state: carry`: calls of the actor on o_0 (no gradient) before the rollout,
     /// so the rollout starts from the hidden state a deployed policy would hold after seeing o_0
     /// for a while, instead of from zero.
@@ -107,6 +117,7 @@ impl Default for InfadpConfig {
             env_steps_per_update: 8,
             explore_std: 0.2,
             rollout_state: RolloutState::Zero,
+            rollout_noise: false,
             burn_in: 0,
             max_grad_norm: None,
             lr_schedule: LrSchedule::Constant,
@@ -203,9 +214,13 @@ pub struct Infadp {
     critic_target: ValueNet,
     /// All variables: `actor.*`, `critic.*`, `critic_target.*`.
     pub vars: VarMap,
-    actor_opt: Adam,
+    actor_opt: ActorOptim,
     critic_opt: Adam,
     model: Box<dyn Model>,
+    /// The run's observation noise, drawn on predicted observations when `rollout_noise`.
+    noise: NoiseSpec,
+    /// Generator of that noise (saved for resume).
+    rng: ChaCha12Rng,
     iteration: u64,
     /// Weight on the actor's penalty now, from `penalty_warmup` and the run's progress.
     penalty_scale: f64,
@@ -214,6 +229,7 @@ pub struct Infadp {
 pub const METRICS: &[&str] = &["critic_loss", "actor_loss", "penalty"];
 
 impl Infadp {
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         cfg: &InfadpConfig,
         net: &str,
@@ -221,7 +237,9 @@ impl Infadp {
         obs_dim: usize,
         act_dim: usize,
         model: Box<dyn Model>,
+        noise: &NoiseSpec,
         seed: u64,
+        noise_seed: u64,
     ) -> Result<Self> {
         let vars = VarMap::new();
         let vb = seeded_var_builder(&vars, seed, DType::F32);
@@ -246,13 +264,11 @@ impl Infadp {
             vb.pp("critic_target"),
         )?;
         hard_copy(&vars, "critic.", "critic_target.")?;
-        let actor_params = vars_with_prefix(&vars, "actor.")
-            .into_iter()
-            .filter(|(n, _)| !crate::nets::layers::is_buffer(n))
-            .collect();
-        let mut actor_opt = Adam::new(actor_params, cfg.actor_lr)?;
+        // The same actor optimiser set-up as the model-free algorithms (LipsNet's K network at
+        // nets.lipsnet.k_lr).
+        let mut actor_opt = ActorOptim::new(&vars, net, nets, cfg.actor_lr)?;
         let mut critic_opt = Adam::new(vars_with_prefix(&vars, "critic."), cfg.critic_lr)?;
-        actor_opt.max_grad_norm = cfg.max_grad_norm;
+        actor_opt.set_max_grad_norm(cfg.max_grad_norm);
         critic_opt.max_grad_norm = cfg.max_grad_norm;
         Ok(Infadp {
             cfg: cfg.clone(),
@@ -263,6 +279,8 @@ impl Infadp {
             actor_opt,
             critic_opt,
             model,
+            noise: noise.clone(),
+            rng: ChaCha12Rng::seed_from_u64(noise_seed),
             iteration: 0,
             penalty_scale: cfg.penalty_scale(0.0),
         })
@@ -270,7 +288,7 @@ impl Infadp {
 
     /// The N-step model return G from true states `s0` whose observations are `o0`.
     /// Returns (G [B], V(o0) [B], actor penalty at o0).
-    fn rollout(&self, s0: &Tensor, o0: &Tensor) -> candle_core::Result<(Tensor, Tensor)> {
+    fn rollout(&mut self, s0: &Tensor, o0: &Tensor) -> candle_core::Result<(Tensor, Tensor)> {
         let b = s0.dim(0)?;
         let dev = s0.device();
         let mut state = s0.clone();
@@ -303,6 +321,10 @@ impl Infadp {
             alive = (&alive * (1.0 - &st.done)?)?;
             state = st.state;
             obs = self.model.observe(&state)?;
+            if self.cfg.rollout_noise && self.noise.level > 0.0 {
+                let noise = self.noise_like(&obs)?;
+                obs = (obs + noise)?;
+            }
             discount *= self.cfg.gamma;
         }
         let v_end = self.critic_target.forward(&obs)?;
@@ -310,11 +332,18 @@ impl Infadp {
         Ok((g, penalty))
     }
 
+    /// A tensor of the run's observation noise in the shape of `obs` (constant: no gradient).
+    fn noise_like(&mut self, obs: &Tensor) -> candle_core::Result<Tensor> {
+        let mut v = vec![0.0f64; obs.elem_count()];
+        self.noise.add(&mut v, &mut self.rng);
+        Tensor::from_vec(v, obs.shape(), obs.device())?.to_dtype(obs.dtype())
+    }
+
     /// Scale both learning rates by the schedule, and the penalty by its warm-up, at
     /// `progress` ∈ [0, 1] of the run.
     pub fn set_progress(&mut self, progress: f64) {
         let f = self.cfg.lr_schedule.factor(progress);
-        self.actor_opt.lr = self.cfg.actor_lr * f;
+        self.actor_opt.scale_lr(f);
         self.critic_opt.lr = self.cfg.critic_lr * f;
         self.penalty_scale = self.cfg.penalty_scale(progress);
     }
@@ -350,19 +379,8 @@ impl Infadp {
             .iter()
             .map(|(k, v)| (k.clone(), v.as_tensor().clone()))
             .collect();
-        for (prefix, opt) in [
-            ("opt.actor.", &self.actor_opt),
-            ("opt.critic.", &self.critic_opt),
-        ] {
-            let (m, t) = opt.state();
-            for (k, v) in m {
-                out.insert(format!("{prefix}{k}"), v);
-            }
-            out.insert(
-                format!("{prefix}step"),
-                Tensor::new(&[t as f32], &Device::Cpu)?,
-            );
-        }
+        self.actor_opt.save_into(&mut out)?;
+        super::offpolicy::save_adam("opt.critic.", &self.critic_opt, &mut out)?;
         Ok(out)
     }
 }
@@ -393,18 +411,22 @@ impl super::offpolicy::OffPolicyAgent for Infadp {
         true
     }
     fn extra_state(&self) -> serde_json::Value {
-        serde_json::json!({ "iteration": self.iteration })
+        super::offpolicy::rng_extra(&self.rng, serde_json::json!({ "iteration": self.iteration }))
     }
     fn restore(
         &mut self,
         t: &HashMap<String, Tensor>,
         extra: &serde_json::Value,
     ) -> crate::Result<()> {
-        use super::offpolicy::{restore_adam, restore_vars, u64_from_extra};
+        use super::offpolicy::{restore_adam, restore_vars, rng_from_extra, u64_from_extra};
         restore_vars(&self.vars, t)?;
-        restore_adam("opt.actor.", &mut self.actor_opt, t)?;
+        self.actor_opt.restore(t)?;
         restore_adam("opt.critic.", &mut self.critic_opt, t)?;
         self.iteration = u64_from_extra(extra, "iteration")?;
+        // Checkpoints from before rollout noise existed hold no generator; they never drew.
+        if !extra["rng"].is_null() || self.cfg.rollout_noise {
+            self.rng = rng_from_extra(extra)?;
+        }
         Ok(())
     }
 }
@@ -428,6 +450,9 @@ impl InfadpConfig {
             // INFADP acts with its own (initially random) policy from the first step.
             random_steps: 0,
             env_steps_per_update: self.env_steps_per_update,
+            // INFADP's rollout has its own state protocol (`rollout_state`).
+            actor_state: super::offpolicy::ActorState::Zero,
+            burn_in: 0,
         }
     }
 }
@@ -439,6 +464,7 @@ fn scalar(t: &Tensor) -> candle_core::Result<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use candle_core::Device;
     use crate::envs::lqr::{LqrConfig, LqrModel};
 
     fn agent(lambda: f64, warmup: f64) -> Infadp {
@@ -450,7 +476,73 @@ mod tests {
         nets.smode.lambda1 = lambda;
         nets.smode.lambda2 = lambda;
         let model = Box::new(LqrModel::new(LqrConfig::default()));
-        Infadp::new(&cfg, "smode", &nets, 2, 1, model, 7).expect("agent")
+        Infadp::new(&cfg, "smode", &nets, 2, 1, model, &NoiseSpec::default(), 7, 8).expect("agent")
+    }
+
+    fn lqr_agent(cfg: &InfadpConfig, net: &str, nets: &NetsConfig, noise: &NoiseSpec) -> Infadp {
+        let model = Box::new(LqrModel::new(LqrConfig::default()));
+        Infadp::new(cfg, net, nets, 2, 1, model, noise, 7, 8).expect("agent")
+    }
+
+    fn actor_vars(a: &Infadp, prefix: &str) -> Vec<f32> {
+        let mut v = vars_with_prefix(&a.vars, prefix);
+        v.sort_by(|x, y| x.0.cmp(&y.0));
+        v.iter()
+            .flat_map(|(_, t)| t.flatten_all().unwrap().to_vec1::<f32>().unwrap())
+            .collect()
+    }
+
+    /// LipsNet's K network learns at nets.lipsnet.k_lr under INFADP too (GOPS
+    /// `lips_learning_rate`), not at the actor's rate: Adam's first step moves every parameter
+    /// by about its group's learning rate, so the K network may move by ~k_lr only.
+    #[test]
+    fn lipsnet_k_network_gets_its_own_learning_rate() {
+        let mut nets = NetsConfig::default();
+        nets.lipsnet.k_lr = 1e-7;
+        let mut a = lqr_agent(&InfadpConfig::default(), "lipsnet", &nets, &NoiseSpec::default());
+        let rates = a.actor_opt.learning_rates();
+        assert!(rates.contains(&("opt.actor_k.", 1e-7)), "{rates:?}");
+        let (k0, main0) = (actor_vars(&a, "actor.k_net."), actor_vars(&a, "actor.f_net."));
+        a.update(&batch()).unwrap();
+        a.update(&batch()).unwrap();
+        let (k1, main1) = (actor_vars(&a, "actor.k_net."), actor_vars(&a, "actor.f_net."));
+        let max_step = |x: &[f32], y: &[f32]| {
+            x.iter().zip(y).map(|(p, q)| (p - q).abs()).fold(0f32, f32::max)
+        };
+        assert!(!k0.is_empty() && !main0.is_empty());
+        let dk = max_step(&k0, &k1);
+        assert!(dk > 0.0 && dk < 1e-6, "K network moved by {dk}, expected ~1e-7");
+        let dm = max_step(&main0, &main1);
+        assert!(dm > 1e-4, "the controller moved by only {dm} at actor_lr 1e-3");
+    }
+
+    /// With rollout noise the model rollout's predicted observations carry the run's noise, and
+    /// the noise generator advances; without it (or at level 0) the rollout is noise-free.
+    #[test]
+    fn rollout_noise_perturbs_predicted_observations_only_when_on() {
+        let noise = NoiseSpec {
+            level: 0.3,
+            ..NoiseSpec::default()
+        };
+        let on = InfadpConfig {
+            rollout_noise: true,
+            ..InfadpConfig::default()
+        };
+        let nets = NetsConfig::default();
+        let b = batch();
+        let g = |cfg: &InfadpConfig, noise: &NoiseSpec| {
+            let mut a = lqr_agent(cfg, "mlp", &nets, noise);
+            let (g1, _) = a.rollout(&b.state, &b.obs).unwrap();
+            let (g2, _) = a.rollout(&b.state, &b.obs).unwrap();
+            (g1.to_vec1::<f32>().unwrap(), g2.to_vec1::<f32>().unwrap())
+        };
+        let (off1, off2) = g(&InfadpConfig::default(), &noise);
+        assert_eq!(off1, off2, "without rollout noise the rollout is deterministic");
+        let (on1, on2) = g(&on, &noise);
+        assert_ne!(on1, off1, "rollout noise changed nothing");
+        assert_ne!(on1, on2, "the noise generator did not advance");
+        let (z1, _) = g(&on, &NoiseSpec::default());
+        assert_eq!(z1, off1, "noise level 0 must leave the rollout unchanged");
     }
 
     fn batch() -> Batch {
@@ -462,6 +554,8 @@ mod tests {
             rew: Tensor::zeros(3, DType::F32, &Device::Cpu).unwrap(),
             next_obs: s,
             done: Tensor::zeros(3, DType::F32, &Device::Cpu).unwrap(),
+            hid: None,
+            next_hid: None,
         }
     }
 

@@ -11,10 +11,12 @@
 //! with [`metrics::evaluate`](crate::metrics::evaluate) and `progress.csv` gets a row; the
 //! `last` and `best` checkpoints are written then.
 //!
-//! Recurrent actors (SmODE, LTC): updates use the zero state for every sample (nothing recurrent
-//! is stored in the buffer); while acting, the state is carried from step to step and reset to
-//! zero at every episode start. During the uniform random steps the actor is not run, so its
-//! state starts from zero at the first policy step.
+//! Recurrent actors (SmODE, LTC): while acting, the state is carried from step to step and reset
+//! to zero at every episode start; during the uniform random steps the actor is not run, so its
+//! state starts from zero at the first policy step. With `actor_state: stored` (the default) the
+//! buffer keeps the state the policy read and produced at each step, and updates start from it,
+//! optionally refreshed by a burn-in over the episode's preceding observations; with
+//! `actor_state: zero` (paper §3.1) updates use the zero state for every sample.
 
 use std::collections::HashMap;
 
@@ -23,7 +25,9 @@ use candle_nn::{Init, VarBuilder, VarMap};
 use rand_chacha::ChaCha12Rng;
 use rand_distr::{Distribution, Normal, StandardNormal};
 
-use super::replay::Batch;
+use serde::{Deserialize, Serialize};
+
+use super::replay::{Batch, History};
 use super::trainer::SEED_WEIGHTS;
 use crate::nets::layers::{Activation, is_buffer};
 use crate::nets::{Actor, Head, NetsConfig};
@@ -154,7 +158,8 @@ pub fn normal_tensor(rng: &mut ChaCha12Rng, shape: &[usize]) -> candle_core::Res
 /// The actor's optimisers: one Adam over `actor.*` (buffers excluded) and, for LipsNet, a second
 /// one over `actor.k_net.*` at `nets.lipsnet.k_lr` (GOPS `lips_learning_rate`).
 pub struct ActorOptim {
-    groups: Vec<(&'static str, Adam)>,
+    /// (checkpoint prefix, base learning rate, optimiser) per group.
+    groups: Vec<(&'static str, f64, Adam)>,
 }
 
 impl ActorOptim {
@@ -167,29 +172,49 @@ impl ActorOptim {
         let (k, main): (Vec<_>, Vec<_>) = params
             .into_iter()
             .partition(|(n, _)| lipsnet && n.starts_with("actor.k_net."));
-        let mut groups = vec![("opt.actor.", Adam::new(main, lr)?)];
+        let mut groups = vec![("opt.actor.", lr, Adam::new(main, lr)?)];
         if !k.is_empty() {
-            groups.push(("opt.actor_k.", Adam::new(k, nets.lipsnet.k_lr)?));
+            let k_lr = nets.lipsnet.k_lr;
+            groups.push(("opt.actor_k.", k_lr, Adam::new(k, k_lr)?));
         }
         Ok(ActorOptim { groups })
     }
 
     pub fn step(&mut self, grads: &candle_core::backprop::GradStore) -> candle_core::Result<()> {
-        for (_, opt) in &mut self.groups {
+        for (_, _, opt) in &mut self.groups {
             opt.step(grads)?;
         }
         Ok(())
     }
 
+    /// Every group's learning rate at `factor` × its base rate (learning-rate schedules).
+    pub fn scale_lr(&mut self, factor: f64) {
+        for (_, base, opt) in &mut self.groups {
+            opt.lr = *base * factor;
+        }
+    }
+
+    /// Clip each group's global gradient norm (None: no clipping).
+    pub fn set_max_grad_norm(&mut self, max: Option<f64>) {
+        for (_, _, opt) in &mut self.groups {
+            opt.max_grad_norm = max;
+        }
+    }
+
+    /// The learning rate of each group, by checkpoint prefix (for tests and logs).
+    pub fn learning_rates(&self) -> Vec<(&'static str, f64)> {
+        self.groups.iter().map(|(p, _, o)| (*p, o.lr)).collect()
+    }
+
     pub fn save_into(&self, out: &mut HashMap<String, Tensor>) -> candle_core::Result<()> {
-        for (prefix, opt) in &self.groups {
+        for (prefix, _, opt) in &self.groups {
             save_adam(prefix, opt, out)?;
         }
         Ok(())
     }
 
     pub fn restore(&mut self, saved: &HashMap<String, Tensor>) -> Result<()> {
-        for (prefix, opt) in &mut self.groups {
+        for (prefix, _, opt) in &mut self.groups {
             restore_adam(prefix, opt, saved)?;
         }
         Ok(())
@@ -288,6 +313,37 @@ pub struct LoopConfig {
     pub warmup_steps: u64,
     pub random_steps: u64,
     pub env_steps_per_update: u64,
+    pub actor_state: ActorState,
+    pub burn_in: usize,
+}
+
+/// Which recurrent actor state the updates start from.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ActorState {
+    /// The zero state for every sample (paper §3.1): the updates train the memoryless function
+    /// o ↦ π(o, 0), while rollouts carry the state.
+    Zero,
+    /// The state the acting policy held, stored with each transition (R2D2): updates train the
+    /// policy that is deployed, filter lag and memory included.
+    Stored,
+}
+
+/// Refresh `batch.hid` and `batch.next_hid` by running `actor` (no gradient) over each sample's
+/// burn-in history from its stored start state; a sample keeps its state at the steps where it
+/// has no history (`mask` 0). `next_hid` is then the actor's own next state at `obs`.
+pub fn burn_in(actor: &dyn Actor, batch: &mut Batch, hist: &History) -> candle_core::Result<()> {
+    let mut h = hist.start.clone();
+    for (obs, mask) in hist.obs.iter().zip(&hist.mask) {
+        let out = actor.forward(obs, Some(&h), false)?;
+        let next = out.state.expect("a stored-state actor has a state").detach();
+        let keep = mask.affine(-1.0, 1.0)?;
+        h = (next.broadcast_mul(mask)? + h.broadcast_mul(&keep)?)?;
+    }
+    let out = actor.forward(&batch.obs, Some(&h), false)?;
+    batch.next_hid = out.state.map(|s| s.detach());
+    batch.hid = Some(h);
+    Ok(())
 }
 
 /// What the loop needs from an algorithm.
@@ -411,6 +467,17 @@ pub(crate) fn check_loop(algo: &str, l: &LoopConfig) -> std::result::Result<(), 
             l.buffer_size
         ));
     }
+    if l.burn_in > 1000 {
+        return Err(format!(
+            "{algo}.burn_in must be at most 1000 (got {})",
+            l.burn_in
+        ));
+    }
+    if l.burn_in > 0 && l.actor_state == ActorState::Zero {
+        return Err(format!(
+            "{algo}.burn_in needs {algo}.actor_state: stored (the zero-state protocol has no stored state to burn in from)"
+        ));
+    }
     if l.env_steps_per_update == 0 || l.env_steps_per_update > 1_000_000 {
         return Err(format!(
             "{algo}.env_steps_per_update must be between 1 and 1e6 (got {})",
@@ -442,7 +509,8 @@ pub fn make_agent(
                 ))
             })?;
             let a = super::infadp::Infadp::new(
-                &sc.infadp, &sc.net, &sc.nets, obs_dim, act_dim, model, seed,
+                &sc.infadp, &sc.net, &sc.nets, obs_dim, act_dim, model, &sc.noise, seed,
+                noise_seed,
             )?;
             (Box::new(a), sc.infadp.loop_config())
         }

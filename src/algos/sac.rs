@@ -21,7 +21,7 @@ use rand_chacha::ChaCha12Rng;
 use serde::{Deserialize, Serialize};
 
 use super::offpolicy::{
-    ActorOptim, LoopConfig, OffPolicyAgent, TwinCritic, backward_detached, check_finite,
+    ActorOptim, ActorState, LoopConfig, OffPolicyAgent, TwinCritic, backward_detached, check_finite,
     check_loop, check_lr, check_positive, check_unit, normal_tensor, restore_adam, restore_vars,
     rng_extra, rng_from_extra, save_adam, scalar, tanh_gauss, var_tensors,
 };
@@ -58,6 +58,14 @@ pub struct SacConfig {
     pub random_steps: u64,
     /// Environment steps per gradient update (SAC: 1).
     pub env_steps_per_update: u64,
+    /// Recurrent actor state (SmODE, LTC) in updates: `stored` starts the actor from the state
+    /// the acting policy held at each replayed observation (R2D2's stored state), `zero` from
+    /// the zero state for every sample (paper §3.1). docs/algorithms.md.
+    pub actor_state: ActorState,
+    /// With `stored`: re-run the current actor (no gradient) over up to this many preceding
+    /// observations of the same episode, from the state stored at the first of them, to refresh
+    /// the stale stored state (R2D2's burn-in; 0: use the stored state as it is).
+    pub burn_in: usize,
 }
 
 impl Default for SacConfig {
@@ -79,6 +87,8 @@ impl Default for SacConfig {
             warmup_steps: 10_000,
             random_steps: 10_000,
             env_steps_per_update: 1,
+            actor_state: ActorState::Stored,
+            burn_in: 0,
         }
     }
 }
@@ -91,6 +101,8 @@ impl SacConfig {
             warmup_steps: self.warmup_steps,
             random_steps: self.random_steps,
             env_steps_per_update: self.env_steps_per_update,
+            actor_state: self.actor_state,
+            burn_in: self.burn_in,
         }
     }
 
@@ -207,7 +219,7 @@ impl Sac {
         let rew = (&b.rew * c.reward_scale)?;
 
         // Critic step.
-        let next = self.actor.forward(&b.next_obs, None, false)?;
+        let next = self.actor.forward(&b.next_obs, b.next_hid.as_ref(), false)?;
         let eps = normal_tensor(&mut self.rng, &[n, self.act_dim])?;
         let (a_next, logp_next) = tanh_gauss(&next.params, &eps)?;
         let q_next = self.critic_target.q(&b.next_obs, &a_next, true)?;
@@ -218,7 +230,7 @@ impl Sac {
             .step(&backward_detached(&loss_q, &self.vars)?)?;
 
         // Actor and α with the updated critics.
-        let pi = self.actor.forward(&b.obs, None, true)?;
+        let pi = self.actor.forward(&b.obs, b.hid.as_ref(), true)?;
         let eps = normal_tensor(&mut self.rng, &[n, self.act_dim])?;
         let (a_new, logp) = tanh_gauss(&pi.params, &eps)?;
         let q_min = self.critic.q(&b.obs, &a_new, true)?.min(0)?;

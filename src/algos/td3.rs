@@ -24,7 +24,7 @@ use rand_chacha::ChaCha12Rng;
 use serde::{Deserialize, Serialize};
 
 use super::offpolicy::{
-    ActorOptim, LoopConfig, OffPolicyAgent, TwinCritic, backward_detached, check_loop, check_lr,
+    ActorOptim, ActorState, LoopConfig, OffPolicyAgent, TwinCritic, backward_detached, check_loop, check_lr,
     check_nonneg, check_positive, check_unit, normal_tensor, restore_adam, restore_vars, rng_extra,
     rng_from_extra, save_adam, scalar, u64_from_extra, var_tensors,
 };
@@ -63,6 +63,14 @@ pub struct Td3Config {
     /// 1e3 elsewhere; SpinningUp: 1e4).
     pub random_steps: u64,
     pub env_steps_per_update: u64,
+    /// Recurrent actor state (SmODE, LTC) in updates: `stored` starts the actor from the state
+    /// the acting policy held at each replayed observation (R2D2's stored state), `zero` from
+    /// the zero state for every sample (paper §3.1). docs/algorithms.md.
+    pub actor_state: ActorState,
+    /// With `stored`: re-run the current actor (no gradient) over up to this many preceding
+    /// observations of the same episode, from the state stored at the first of them, to refresh
+    /// the stale stored state (R2D2's burn-in; 0: use the stored state as it is).
+    pub burn_in: usize,
 }
 
 impl Default for Td3Config {
@@ -84,6 +92,8 @@ impl Default for Td3Config {
             warmup_steps: 10_000,
             random_steps: 10_000,
             env_steps_per_update: 1,
+            actor_state: ActorState::Stored,
+            burn_in: 0,
         }
     }
 }
@@ -96,6 +106,8 @@ impl Td3Config {
             warmup_steps: self.warmup_steps,
             random_steps: self.random_steps,
             env_steps_per_update: self.env_steps_per_update,
+            actor_state: self.actor_state,
+            burn_in: self.burn_in,
         }
     }
 
@@ -200,7 +212,7 @@ impl Td3 {
         let rew = (&b.rew * c.reward_scale)?;
 
         // Critic step.
-        let next = self.actor_target.forward(&b.next_obs, None, true)?;
+        let next = self.actor_target.forward(&b.next_obs, b.next_hid.as_ref(), true)?;
         let eps = normal_tensor(&mut self.rng, &[n, self.act_dim])?;
         let a_next = smoothed_action(&next.params, &eps, c.policy_noise, c.noise_clip)?;
         let q_next = self.critic_target.q(&b.next_obs, &a_next, true)?;
@@ -218,7 +230,7 @@ impl Td3 {
 
         // Delayed actor step and target updates (TD3 Algorithm 1: `if t mod d`).
         if self.iteration.is_multiple_of(c.policy_delay) {
-            let pi = self.actor.forward(&b.obs, None, true)?;
+            let pi = self.actor.forward(&b.obs, b.hid.as_ref(), true)?;
             let q1 = self.critic.q(&b.obs, &pi.params, true)?.get(0)?;
             let objective = q1.mean_all()?.neg()?;
             let loss_pi = (&objective + &pi.penalty)?;

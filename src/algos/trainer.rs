@@ -25,7 +25,8 @@ use serde_json::{Value, json};
 
 use super::collect::{Envs, finite_or_null};
 use super::offpolicy::{explore_action, make_agent};
-use super::replay::Replay;
+use super::offpolicy::{ActorState, burn_in};
+use super::replay::{Record, Replay};
 use crate::checkpoint::{self, Header};
 use crate::envs::NoisyEnv;
 use crate::metrics::{evaluate, evaluate_with};
@@ -432,7 +433,11 @@ pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<Trai
     } else {
         0
     };
-    let mut replay = Replay::new(lc.buffer_size, obs_dim, act_dim, state_dim);
+    let hid_dim = match lc.actor_state {
+        ActorState::Stored => agent.actor().state_dim(),
+        ActorState::Zero => 0,
+    };
+    let mut replay = Replay::with_hidden(lc.buffer_size, obs_dim, act_dim, state_dim, hid_dim);
     let mut explore_rng = ChaCha12Rng::seed_from_u64(sub_seed(sc.seed, SEED_EXPLORE));
     let mut replay_rng = ChaCha12Rng::seed_from_u64(sub_seed(sc.seed, SEED_REPLAY));
     let header = Header {
@@ -469,9 +474,8 @@ pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<Trai
             Some(o) => {
                 let file = dir.join(CHECKPOINT_DIR).join(replay_file(t));
                 let saved = checkpoint::load(&file)?;
-                let get = |k: &str| o.get(k).and_then(Value::as_u64).unwrap_or(0) as usize;
                 replay
-                    .restore(&saved.tensors, get("len"), get("next"))
+                    .restore(&saved.tensors, &Value::Object(o.clone()))
                     .map_err(|msg| Error::Checkpoint { path: file, msg })?;
             }
             None => {
@@ -542,15 +546,19 @@ pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<Trai
         if let Some(v) = actions.iter().flatten().find(|v| !v.is_finite()) {
             return Err(diverged("the policy's action", *v, t + 1));
         }
-        for tr in envs.step(&actions, k, state_dim > 0)? {
-            replay.push(
-                &tr.obs,
-                &tr.true_state,
-                &tr.action,
-                tr.reward,
-                &tr.next_obs,
-                tr.terminated,
-            );
+        for (env, tr) in envs.step(&actions, k, state_dim > 0)?.iter().enumerate() {
+            replay.push_record(&Record {
+                obs: &tr.obs,
+                state: &tr.true_state,
+                act: &tr.action,
+                rew: tr.reward,
+                next_obs: &tr.next_obs,
+                done: tr.terminated,
+                hid: &tr.hid,
+                next_hid: &tr.next_hid,
+                env,
+                episode_start: tr.episode_start,
+            });
         }
         let t0 = t;
         t += k as u64;
@@ -561,7 +569,11 @@ pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<Trai
                 continue;
             }
             agent.set_progress(s as f64 / sc.steps as f64);
-            let batch = replay.sample(lc.batch_size, &mut replay_rng)?;
+            let idx = replay.sample_indices(lc.batch_size, &mut replay_rng);
+            let mut batch = replay.gather(&idx)?;
+            if lc.burn_in > 0 && hid_dim > 0 {
+                burn_in(agent.actor(), &mut batch, &replay.history(&idx, lc.burn_in)?)?;
+            }
             let m = agent.update(&batch)?;
             updates += 1;
             for (i, v) in m.iter().enumerate() {
@@ -599,11 +611,11 @@ pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<Trai
             let mut tensors = agent.tensors()?;
             let envs_state = envs.save(&mut tensors);
             let replay_state = if opts.save_buffer {
-                let (rt, len, next) = replay.to_tensors()?;
+                let (rt, meta) = replay.to_tensors()?;
                 let mut h = rec.header.clone();
                 h.step = t;
                 checkpoint::save(&ckpt_dir.join(replay_file(t)), &h, &rt)?;
-                json!({ "len": len, "next": next })
+                meta
             } else {
                 Value::Null
             };

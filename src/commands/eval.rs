@@ -4,7 +4,7 @@ use rand_chacha::ChaCha12Rng;
 
 use smode::checkpoint::load_run_with;
 use smode::envs::{LevelArg, NoiseKind, NoiseSpec, NoisyEnv};
-use smode::metrics::evaluate;
+use smode::metrics::{evaluate, evaluate_filter};
 use smode::params::sub_seed;
 use smode::rundir::{newest_run, write_atomic};
 
@@ -74,13 +74,15 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
     let seed = cli.seed.unwrap_or(run.scenario.seed);
     let sc = &run.scenario;
     let inner = smode::envs::make_env(&sc.env, &sc.env_config)?;
-    let mut env = NoisyEnv::new(
-        inner,
-        NoiseSpec { ..noise.clone() },
-        sub_seed(seed, smode::algos::trainer::SEED_EVAL_NOISE),
-    );
+    let noise_seed = sub_seed(seed, smode::algos::trainer::SEED_EVAL_NOISE);
+    let mut env = NoisyEnv::new(inner, NoiseSpec { ..noise.clone() }, noise_seed);
     let mut rng = ChaCha12Rng::seed_from_u64(sub_seed(seed, smode::algos::trainer::SEED_EVAL_ENV));
-    let ev = evaluate(run.actor.as_ref(), &mut env, a.episodes, &mut rng)?;
+    // Recurrent actors evaluated with their state carried also get the filter diagnostics.
+    let (ev, filter) = if a.stateless {
+        (evaluate(run.actor.as_ref(), &mut env, a.episodes, &mut rng)?, None)
+    } else {
+        evaluate_filter(run.actor.as_ref(), &mut env, a.episodes, &mut rng, noise_seed)?
+    };
 
     // One folder per (noise, checkpoint, state protocol), so no evaluation overwrites another;
     // the default (last, carried) keeps the plain `<kind>-<level>` name.
@@ -98,7 +100,7 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
             out_dir.display()
         )
     })?;
-    let text = smode::metrics::eval_csv(&noise, &ev)?;
+    let text = smode::metrics::eval_csv_with(&noise, &ev, filter.as_ref())?;
     write_atomic(&out_dir.join("eval.csv"), text.as_bytes())?;
     let optimal = (sc.env == "lqr")
         .then(|| smode::envs::lqr::LqrConfig::from_env_config(&sc.env_config))
@@ -121,6 +123,15 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
         ev.fluct_std,
         out_dir.display()
     );
+    if let Some(f) = &filter {
+        println!(
+            "filter: stateless TAR {:.3}  fluctuation {:.5} (carried/stateless {:.3})  retention per step: {}",
+            f.stateless.tar,
+            f.stateless.fluct,
+            ev.fluct / f.stateless.fluct,
+            smode::nets::retention::describe(&f.layers)
+        );
+    }
     Ok(())
 }
 

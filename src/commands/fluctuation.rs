@@ -120,7 +120,7 @@ pub fn run(cli: &Cli, a: &FluctuationArgs) -> Result<()> {
             dir.display()
         );
         let ep0: Vec<_> = tr.rows.iter().filter(|r| r.episode == 0).collect();
-        let label = format!(
+        let mut label = format!(
             "{} ({})",
             sc.net,
             run.dir
@@ -128,6 +128,12 @@ pub fn run(cli: &Cli, a: &FluctuationArgs) -> Result<()> {
                 .map(|n| n.to_string_lossy().to_string())
                 .unwrap_or_default()
         );
+        if !tr.retention.is_empty() {
+            // The filter diagnostics: how much state survives each step, per ODE layer.
+            let d = smode::nets::retention::describe(&tr.retention);
+            println!("  retention per step: {d}");
+            label.push_str(&format!(" [{d}]"));
+        }
         let x: Vec<f64> = ep0.iter().map(|r| r.t as f64).collect();
         action_series.push(Series {
             label: label.clone(),

@@ -7,6 +7,7 @@ pub mod layers;
 pub mod lipsnet;
 pub mod ltc;
 pub mod mlp;
+pub mod retention;
 pub mod smode;
 
 use candle_core::{D, Tensor};
@@ -56,6 +57,14 @@ pub struct ActorOut {
 pub trait Actor: Send {
     /// Size of the recurrent state (0: stateless).
     fn state_dim(&self) -> usize;
+    /// Sizes of the layers the state splits into, in order (SmODE: its three ODE layers; one
+    /// layer of `state_dim` by default; none for stateless nets).
+    fn state_layers(&self) -> Vec<usize> {
+        match self.state_dim() {
+            0 => Vec::new(),
+            s => vec![s],
+        }
+    }
     /// Raw output [B, head.out_dim(act_dim)], next state, penalty. `state = None` means zero state.
     /// `train` lets layers with training-only behaviour (spectral-norm power iteration) act.
     fn forward_raw(

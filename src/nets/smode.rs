@@ -583,6 +583,9 @@ impl Actor for Smode {
     fn state_dim(&self) -> usize {
         self.neurons.iter().sum()
     }
+    fn state_layers(&self) -> Vec<usize> {
+        self.neurons.clone()
+    }
     fn head(&self) -> Head {
         self.head
     }
