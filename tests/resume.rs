@@ -207,6 +207,41 @@ fn sigkill_then_resume_is_bit_identical_hopper_dsac() {
     );
 }
 
+#[test]
+fn sigkill_then_resume_is_bit_identical_with_stored_actor_state() {
+    // DSAC-T with a SmODE actor under the stored-state protocol and a burn-in: the buffer's
+    // stored states and episode links are part of what must come back exactly.
+    kill_and_resume(
+        &[
+            "--env",
+            "lqr",
+            "--net",
+            "smode",
+            "--algo",
+            "dsac",
+            "--steps",
+            "5000",
+            "--set",
+            "eval.interval=500",
+            "--set",
+            "eval.episodes=1",
+            "--set",
+            "dsac.critic_hidden=[32,32]",
+            "--set",
+            "dsac.warmup_steps=300",
+            "--set",
+            "dsac.batch_size=32",
+            "--set",
+            "dsac.env_steps_per_update=2",
+            "--set",
+            "dsac.actor_state=stored",
+            "--set",
+            "dsac.burn_in=4",
+        ],
+        1500,
+    );
+}
+
 /// Start a long LQR run, send `signal` once it is training, return the run's step at the
 /// checkpoint after checking the exit status and the one-line message.
 fn stop_with(signal: &str, cwd: &Path) -> u64 {

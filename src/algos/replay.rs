@@ -183,6 +183,12 @@ impl Replay {
         self.len = (self.len + 1).min(self.cap);
     }
 
+    /// The sequence number of the transition in slot `i` (< len).
+    fn seq_of_slot(&self, i: usize) -> u64 {
+        let age = (self.next + self.cap - 1 - i) % self.cap;
+        self.pushed - 1 - age as u64
+    }
+
     /// The slot of transition number `seq`, if it is still in the buffer.
     fn slot_of(&self, seq: i64) -> Option<usize> {
         if seq < 0 {
@@ -240,9 +246,17 @@ impl Replay {
                 col(&self.next_hid, self.hid_dim)?,
             );
         }
+        // Checkpoints hold f32 only: each link as its distance back in pushes (0: none), which
+        // is at most the number of environments and so exact in f32.
+        let back: Vec<f32> = (0..n)
+            .map(|i| match self.prev[i] {
+                NO_LINK => 0.0,
+                p => (self.seq_of_slot(i) - p as u64) as f32,
+            })
+            .collect();
         m.insert(
-            "replay.prev".to_string(),
-            Tensor::from_slice(&self.prev[..n], (n, 1), &Device::Cpu)?,
+            "replay.prev_back".to_string(),
+            Tensor::from_vec(back, (n, 1), &Device::Cpu)?,
         );
         let meta = serde_json::json!({
             "len": self.len,
@@ -306,25 +320,32 @@ impl Replay {
                 .map_err(|e| e.to_string())?;
             dst[..len * d].copy_from_slice(&v);
         }
-        match t.get("replay.prev") {
-            Some(p) if p.dims() == [len, 1] && p.dtype() == DType::I64 => {
-                let v = p
+        self.len = len;
+        self.next = next;
+        self.pushed = pushed;
+        match t.get("replay.prev_back") {
+            Some(p) if p.dims() == [len, 1] => {
+                let back = p
                     .flatten_all()
-                    .and_then(|x| x.to_vec1::<i64>())
+                    .and_then(|x| x.to_dtype(DType::F32)?.to_vec1::<f32>())
                     .map_err(|e| e.to_string())?;
-                self.prev[..len].copy_from_slice(&v);
+                for (i, b) in back.into_iter().enumerate() {
+                    let seq = self.seq_of_slot(i);
+                    self.prev[i] = if b <= 0.0 || b as u64 > seq {
+                        NO_LINK
+                    } else {
+                        (seq - b as u64) as i64
+                    };
+                }
             }
             Some(p) => {
                 return Err(format!(
-                    "saved replay buffer replay.prev has shape {:?}, expected [{len}, 1] i64",
+                    "saved replay buffer replay.prev_back has shape {:?}, expected [{len}, 1]",
                     p.dims()
                 ));
             }
             None => self.prev[..len].fill(NO_LINK),
         }
-        self.len = len;
-        self.next = next;
-        self.pushed = pushed;
         self.last_of_env = last_of_env;
         Ok(())
     }
