@@ -169,7 +169,7 @@ impl Scenario {
                 crate::algos::ALGO_NAMES.join(", ")
             ));
         }
-        if self.algo_name() == "infadp"
+        if crate::algos::canonical_algo(self.algo_name()).ok() == Some("infadp")
             && crate::envs::make_model(&self.env, &self.env_config)
                 .map_err(|e| e.to_string())?
                 .is_none()

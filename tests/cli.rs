@@ -344,6 +344,13 @@ fn impossible_values_are_rejected() {
         t.path(),
         "infadp needs a differentiable model of the task and walker2d has none",
     );
+    // The name is checked case-blind, so upper case must not skip the model check (it did,
+    // and the error came only after the run directory existed).
+    fails(
+        &["train", "--env", "walker2d", "--algo", "INFADP"],
+        t.path(),
+        "infadp needs a differentiable model of the task and walker2d has none",
+    );
     fails(
         &["train", "--noise=-0.1"],
         t.path(),
