@@ -30,7 +30,11 @@ infadp:
   warmup_steps: 1000
   env_steps_per_update: 8
   explore_std: 0.0      # GOPS LQ example; the model rollout explores the state space itself
-  rollout_state: zero
+  # State-consistent training (docs/results/smode-readings.md): the actor's state is carried
+  # through the model rollout and every predicted observation gets the run's noise. The paper's
+  # zero-state reading is `preset: literal`.
+  rollout_state: carry
+  rollout_noise: true
   # Linear decay to 0 and clipping at norm 1 (GOPS: constant, no clipping): without them the
   # recurrent and Lipschitz-normalised actors oscillate around the optimum late in the run.
   lr_schedule: linear

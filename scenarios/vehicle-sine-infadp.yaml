@@ -27,7 +27,11 @@ infadp:
   warmup_steps: 1000
   env_steps_per_update: 8  # Table 8 "interaction steps per iteration", one update each
   explore_std: 0.2
-  rollout_state: zero
+  # State-consistent training (docs/results/smode-readings.md): the actor's state is carried
+  # through the model rollout and every predicted observation gets the run's noise. The paper's
+  # zero-state reading is `preset: literal`.
+  rollout_state: carry
+  rollout_noise: true
   lr_schedule: constant
 nets:
   mlp:

@@ -350,7 +350,7 @@ pub fn load_run_with(
             crate::rundir::CONFIG_FILE
         )));
     }
-    let scenario = crate::scenario::Scenario::load(Some(&cfg_path), overrides)?;
+    let scenario = crate::scenario::Scenario::load_saved(&cfg_path, overrides)?;
     let path = dir
         .join(crate::rundir::CHECKPOINT_DIR)
         .join(format!("{which}.safetensors"));

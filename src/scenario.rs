@@ -36,6 +36,37 @@ pub struct Scenario {
     pub sac: SacConfig,
     pub td3: Td3Config,
     pub eval: EvalConfig,
+    /// A named set of settings applied under the file and the overrides (`preset: literal`: the
+    /// paper's recurrent-state protocol read literally, docs/networks.md).
+    pub preset: Preset,
+}
+
+/// Named groups of settings for the readings the paper leaves open.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Preset {
+    /// smode's defaults: state-consistent training (docs/results/smode-readings.md).
+    #[default]
+    Default,
+    /// The paper read literally, smode's defaults before the readings comparison: SmODE's
+    /// Δt = 1 per unfold (`elapsed_time: 6`), and the zero state in every update
+    /// (INFADP `rollout_state: zero` without rollout noise; DSAC-T/SAC/TD3 `actor_state: zero`).
+    Literal,
+}
+
+impl Preset {
+    /// The settings this preset stands for, as a scenario fragment.
+    fn values(&self) -> &'static str {
+        match self {
+            Preset::Default => "{}",
+            Preset::Literal => {
+                "{nets: {smode: {elapsed_time: 6.0}}, \
+                 infadp: {rollout_state: zero, rollout_noise: false, burn_in: 0}, \
+                 dsac: {actor_state: zero, burn_in: 0}, sac: {actor_state: zero, burn_in: 0}, \
+                 td3: {actor_state: zero, burn_in: 0}}"
+            }
+        }
+    }
 }
 
 impl Default for Scenario {
@@ -55,6 +86,7 @@ impl Default for Scenario {
             sac: SacConfig::default(),
             td3: Td3Config::default(),
             eval: EvalConfig::default(),
+            preset: Preset::Default,
         }
     }
 }
@@ -130,6 +162,29 @@ impl Scenario {
                 .map_err(|e| Error::config(format!("built-in {name}: {e}")))?,
             None => Value::Mapping(Default::default()),
         };
+        // A preset sits between the task's defaults and the file, so either can still override
+        // a single value of it; the last word on `preset` wins, as for `env`.
+        let preset = overrides
+            .iter()
+            .rev()
+            .find(|(k, _)| k == "preset")
+            .map(|(_, v)| v.clone())
+            .or_else(|| {
+                file.as_ref().and_then(|(_, v)| {
+                    v.get("preset")
+                        .map(|p| serde_yaml_ng::to_string(p).unwrap_or_default())
+                })
+            });
+        if let Some(raw) = preset {
+            let p: Preset = serde_yaml_ng::from_str(&raw).map_err(|_| {
+                Error::config(format!(
+                    "preset must be default or literal (got {})",
+                    raw.trim()
+                ))
+            })?;
+            let v: Value = serde_yaml_ng::from_str(p.values()).expect("preset YAML is valid");
+            merge(&mut value, v);
+        }
         if let Some((_, v)) = &file {
             merge(&mut value, v.clone());
         }
@@ -153,6 +208,19 @@ impl Scenario {
         sc.validate()
             .map_err(|e| Error::config(format!("{origin}: {e}")))?;
         Ok(sc)
+    }
+
+    /// A run's own `config.yaml` (resume, eval). One written before presets existed lacks
+    /// `preset` and the settings added with it (`infadp.rollout_noise`, `<algo>.actor_state`);
+    /// those runs trained under the literal protocol, so it fills them in.
+    pub fn load_saved(path: &Path, overrides: &[(String, String)]) -> Result<Scenario> {
+        let has_preset = read_yaml(path)?.get("preset").is_some();
+        if has_preset || overrides.iter().any(|(k, _)| k == "preset") {
+            return Scenario::load(Some(path), overrides);
+        }
+        let mut all = vec![("preset".to_string(), "literal".to_string())];
+        all.extend(overrides.iter().cloned());
+        Scenario::load(Some(path), &all)
     }
 
     pub fn validate(&self) -> std::result::Result<(), String> {

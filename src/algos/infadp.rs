@@ -49,12 +49,12 @@ pub struct InfadpConfig {
     pub env_steps_per_update: u64,
     /// Std of the Gaussian exploration noise on the normalised action.
     pub explore_std: f64,
-    /// Recurrent actor state inside the model rollout: `zero` at every call (paper §3.1: zero
-    /// for every sample in training), or `carry` it from model step to model step (starting at
-    /// zero), so the rollout sees the filter dynamics the deployed policy has.
+    /// Recurrent actor state inside the model rollout: `carry` it from model step to model step
+    /// (starting at zero; the default), so the rollout sees the filter dynamics the deployed
+    /// policy has, or `zero` at every call (paper §3.1: zero for every sample in training).
     pub rollout_state: RolloutState,
     /// Observation noise inside the model rollout: `false` (GOPS) adds noise only to o_0 (the
-    /// replayed observation, noisy as the environment gave it); `true` adds the run's noise kind
+    /// replayed observation, noisy as the environment gave it); `true` (default) adds the run's noise kind
     /// and level to every predicted observation o_1..o_N as well, the policy's and V'(o_N)'s
     /// input alike (paper §4.2: "noise is added to all states"). Only then does the objective
     /// credit a filtering actor for the noise it removes, not only charge it for its lag.
@@ -116,8 +116,10 @@ impl Default for InfadpConfig {
             warmup_steps: 1000,
             env_steps_per_update: 8,
             explore_std: 0.2,
-            rollout_state: RolloutState::Zero,
-            rollout_noise: false,
+            // State-consistent training (docs/results/smode-readings.md); `preset: literal`
+            // restores the paper's zero state and GOPS' noise on o_0 only.
+            rollout_state: RolloutState::Carry,
+            rollout_noise: true,
             burn_in: 0,
             max_grad_norm: None,
             lr_schedule: LrSchedule::Constant,

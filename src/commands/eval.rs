@@ -42,7 +42,7 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
         }
         Err(e) => return Err(e.into()),
     };
-    if a.stateless && !matches!(run.scenario.net.as_str(), "smode" | "ltc") {
+    if a.stateless && run.actor.state_dim() == 0 {
         anyhow::bail!(
             "--stateless zeroes the ODE state of smode and ltc actors; {} is a {} run, drop --stateless",
             dir.display(),

@@ -98,8 +98,8 @@ fn resume(cli: &Cli, a: &TrainArgs, dir: &Path, overrides: &[(String, String)]) 
             dir.display()
         );
     }
-    let original = Scenario::load(Some(&cfg), &[])?;
-    let wanted = Scenario::load(Some(&cfg), overrides)?;
+    let original = Scenario::load_saved(&cfg, &[])?;
+    let wanted = Scenario::load_saved(&cfg, overrides)?;
     if let Some((key, was, now)) = first_difference(&original, &wanted) {
         bail!(
             "--resume: {key} would change from {was} to {now}; only --steps may change when resuming"

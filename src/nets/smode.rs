@@ -71,10 +71,12 @@ pub struct SmodeConfig {
     pub neurons: Vec<usize>,
     /// Semi-implicit Euler unfolds per call (paper: 6).
     pub unfolds: usize,
-    /// Time covered by one call; Δt per unfold = elapsed_time / unfolds. Default 6, i.e. Δt = 1:
-    /// the paper's "iteration step size of 6 and a discrete interval time of 1" read literally.
-    /// ncps reads its `elapsed_time = 1` as the whole call (Δt = 1/6); under the carried-state
-    /// protocol that lags, and SmODE failed LQR and the vehicle task with it (docs/networks.md).
+    /// Time covered by one call (one environment step); Δt per unfold = elapsed_time / unfolds.
+    /// Default 1, i.e. Δt = 1/6, ncps' reading: with it a neuron can keep up to (6/7)^6 ≈ 40% of
+    /// its state per step (time constant ≈ 1 step). The paper's "iteration step size of 6 and a
+    /// discrete interval time of 1" read literally is 6 (Δt = 1, `preset: literal`), under which
+    /// at most 1.6% of the state reaches the next step: no filter (docs/networks.md,
+    /// docs/results/smode-readings.md).
     pub elapsed_time: f64,
     /// Weight of the time-constant term E[Σ f] (eq. 16).
     pub lambda1: f64,
@@ -99,7 +101,7 @@ impl Default for SmodeConfig {
             input_activation: Activation::Gelu,
             neurons: vec![],
             unfolds: 6,
-            elapsed_time: 6.0,
+            elapsed_time: 1.0,
             lambda1: 1e-2,
             lambda2: 1e-2,
             leak: LeakMode::Eq15,

@@ -1,0 +1,71 @@
+#!/usr/bin/env python3
+"""Summarise the SmODE-readings runs (docs/results/smode-readings.md) from their eval.csv files.
+
+Usage: readings_table.py RUNS_DIR [OUT_CSV]
+Each run directory is named <setting>-s<seed>; its eval/gaussian-0.2/eval.csv is the carried
+evaluation (with the filter diagnostics for SmODE/LTC). Prints one markdown row per setting:
+mean TAR and fluctuation over seeds, per-seed values, stateless TAR, carried/stateless
+fluctuation, the layers' retention and time constants, and the fluctuation relative to the MLP
+trained under the same INFADP rollout-noise protocol.
+"""
+import csv
+import math
+import os
+import re
+import sys
+from collections import defaultdict
+
+runs = sys.argv[1]
+rows = defaultdict(dict)
+for name in sorted(os.listdir(runs)):
+    m = re.fullmatch(r"(.+)-s(\d+)", name)
+    path = os.path.join(runs, name, "eval", "gaussian-0.2", "eval.csv")
+    if not m or not os.path.isfile(path):
+        continue
+    with open(path) as f:
+        r = list(csv.DictReader(f))[0]
+    rows[m.group(1)][int(m.group(2))] = {k: float(v) if k not in ("noise_kind",) else v for k, v in r.items()}
+
+
+def mean(xs):
+    xs = [x for x in xs if not math.isnan(x)]
+    return sum(xs) / len(xs) if xs else float("nan")
+
+
+def mlp_ref(setting):
+    # The MLP trained under the same rollout-noise protocol: noise on predicted observations
+    # or not (rollout_state does not apply to the MLP).
+    return "mlp-noise" if "noise" in setting else "mlp-zero"
+
+
+out = []
+print("| setting | seeds | TAR mean | fluct mean | per seed TAR / fluct | fluct ÷ MLP (same protocol) | stateless TAR | carried ÷ stateless fluct | retention L1 / L2 / L3 | τ steps L1 / L2 / L3 |")
+print("|---|---|---|---|---|---|---|---|---|---|")
+for setting, by_seed in sorted(rows.items()):
+    seeds = sorted(by_seed)
+    tar = mean([by_seed[s]["tar_mean"] for s in seeds])
+    fl = mean([by_seed[s]["fluctuation_mean"] for s in seeds])
+    per = "; ".join(f"s{s} {by_seed[s]['tar_mean']:.2f} / {by_seed[s]['fluctuation_mean']:.3f}" for s in seeds)
+    ref = rows.get(mlp_ref(setting), {})
+    common = [s for s in seeds if s in ref]
+    ratio = (
+        mean([by_seed[s]["fluctuation_mean"] for s in common]) / mean([ref[s]["fluctuation_mean"] for s in common])
+        if common and not setting.startswith("mlp")
+        else float("nan")
+    )
+    has = "retention_l1" in by_seed[seeds[0]]
+    st = mean([by_seed[s].get("tar_stateless_mean", float("nan")) for s in seeds])
+    cs = mean([by_seed[s].get("fluctuation_carried_over_stateless", float("nan")) for s in seeds])
+    ret = [mean([by_seed[s].get(f"retention_l{l}", float("nan")) for s in seeds]) for l in (1, 2, 3)]
+    tau = [mean([by_seed[s].get(f"tau_steps_l{l}", float("nan")) for s in seeds]) for l in (1, 2, 3)]
+    f = lambda x, p=2: "—" if math.isnan(x) else f"{x:.{p}f}"
+    print(
+        f"| {setting} | {len(seeds)} | {tar:.2f} | {fl:.3f} | {per} | {f(ratio)} | "
+        + (f"{f(st)} | {f(cs)} | {' / '.join(f(x) for x in ret)} | {' / '.join(f(x) for x in tau)} |" if has else "— | — | — | — |")
+    )
+    out.append([setting, len(seeds), tar, fl, ratio, st, cs] + ret + tau)
+if len(sys.argv) > 2:
+    with open(sys.argv[2], "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["setting", "seeds", "tar_mean", "fluctuation_mean", "fluct_over_mlp_same_protocol", "tar_stateless", "carried_over_stateless", "retention_l1", "retention_l2", "retention_l3", "tau_l1", "tau_l2", "tau_l3"])
+        w.writerows(out)
