@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Summarise the SmODE-readings runs (docs/results/smode-readings.md) from their eval.csv files.
 
-Usage: readings_table.py RUNS_DIR [OUT_CSV]
+Usage: readings_table.py RUNS_DIR [OUT_CSV] [--seeds 0,1] [--only name,name]
 Each run directory is named <setting>-s<seed>; its eval/gaussian-0.2/eval.csv is the carried
 evaluation (with the filter diagnostics for SmODE/LTC). Prints one markdown row per setting:
 mean TAR and fluctuation over seeds, per-seed values, stateless TAR, carried/stateless
@@ -15,12 +15,26 @@ import re
 import sys
 from collections import defaultdict
 
-runs = sys.argv[1]
+args = [a for a in sys.argv[1:]]
+opts = {}
+for flag in ("--seeds", "--only"):
+    if flag in args:
+        i = args.index(flag)
+        opts[flag] = args[i + 1].split(",")
+        del args[i : i + 2]
+runs = args[0]
+out_csv = args[1] if len(args) > 1 else None
+keep_seeds = {int(s) for s in opts["--seeds"]} if "--seeds" in opts else None
+only = set(opts["--only"]) if "--only" in opts else None
 rows = defaultdict(dict)
 for name in sorted(os.listdir(runs)):
     m = re.fullmatch(r"(.+)-s(\d+)", name)
     path = os.path.join(runs, name, "eval", "gaussian-0.2", "eval.csv")
     if not m or not os.path.isfile(path):
+        continue
+    if keep_seeds is not None and int(m.group(2)) not in keep_seeds:
+        continue
+    if only is not None and m.group(1) not in only:
         continue
     with open(path) as f:
         r = list(csv.DictReader(f))[0]
@@ -64,8 +78,8 @@ for setting, by_seed in sorted(rows.items()):
         + (f"{f(st)} | {f(cs)} | {' / '.join(f(x) for x in ret)} | {' / '.join(f(x) for x in tau)} |" if has else "— | — | — | — |")
     )
     out.append([setting, len(seeds), tar, fl, ratio, st, cs] + ret + tau)
-if len(sys.argv) > 2:
-    with open(sys.argv[2], "w", newline="") as f:
+if out_csv:
+    with open(out_csv, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["setting", "seeds", "tar_mean", "fluctuation_mean", "fluct_over_mlp_same_protocol", "tar_stateless", "carried_over_stateless", "retention_l1", "retention_l2", "retention_l3", "tau_l1", "tau_l2", "tau_l3"])
         w.writerows(out)

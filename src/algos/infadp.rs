@@ -538,7 +538,11 @@ mod tests {
             let (g2, _) = a.rollout(&b.state, &b.obs).unwrap();
             (g1.to_vec1::<f32>().unwrap(), g2.to_vec1::<f32>().unwrap())
         };
-        let (off1, off2) = g(&InfadpConfig::default(), &noise);
+        let off = InfadpConfig {
+            rollout_noise: false,
+            ..InfadpConfig::default()
+        };
+        let (off1, off2) = g(&off, &noise);
         assert_eq!(off1, off2, "without rollout noise the rollout is deterministic");
         let (on1, on2) = g(&on, &noise);
         assert_ne!(on1, off1, "rollout noise changed nothing");
