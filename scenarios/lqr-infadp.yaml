@@ -40,6 +40,10 @@ infadp:
   lr_schedule: linear
   max_grad_norm: 1.0
 nets:
+  lipsnet:
+    # The K network's own rate at GOPS' ratio to the policy's (INFADP-LQR example: lips 1e-5 with
+    # policy 3e-5), i.e. actor_lr / 3 = 3e-4 / 3; the code default 1e-5 is that example's number.
+    k_lr: 1.0e-4
   mlp:
     hidden: [64, 64]
     activation: gelu

@@ -34,6 +34,10 @@ infadp:
   rollout_noise: true
   lr_schedule: constant
 nets:
+  lipsnet:
+    # The K network's own rate at GOPS' ratio to the policy's (INFADP-LQR example: lips 1e-5 with
+    # policy 3e-5), i.e. actor_lr / 3 = 1e-3 / 3; the code default 1e-5 is that example's number.
+    k_lr: 3.3e-4
   mlp:
     hidden: [64, 64]
     activation: relu       # GOPS' vehicle example (Table 8 gives only the critic's)

@@ -352,6 +352,28 @@ fn impossible_values_are_rejected() {
         "infadp needs a differentiable model of the task and walker2d has none",
     );
     fails(
+        &["train", "--set", "preset=paper"],
+        t.path(),
+        "preset must be default or literal (got paper)",
+    );
+    fails(
+        &[
+            "train", "--env", "hopper", "--set", "dsac.actor_state=zero", "--set", "dsac.burn_in=4",
+        ],
+        t.path(),
+        "dsac.burn_in needs dsac.actor_state: stored",
+    );
+    fails(
+        &["train", "--env", "hopper", "--set", "dsac.burn_in=5000"],
+        t.path(),
+        "dsac.burn_in must be at most 1000",
+    );
+    fails(
+        &["train", "--env", "hopper", "--set", "dsac.actor_state=fresh"],
+        t.path(),
+        "dsac.actor_state",
+    );
+    fails(
         &["train", "--noise=-0.1"],
         t.path(),
         "noise level must be a finite number >= 0",
