@@ -1,0 +1,17 @@
+env: lqr
+what: regularisers
+variants: []
+noise_kind: uniform
+levels:
+- 0.0
+- 0.1
+- 0.2
+- 0.3
+- 0.4
+- 0.5
+- 0.6
+seeds: 2
+steps: 40000
+eval_episodes: 20
+mpc_baseline: false
+set: {}
