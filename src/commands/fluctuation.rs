@@ -120,7 +120,7 @@ pub fn run(cli: &Cli, a: &FluctuationArgs) -> Result<()> {
             dir.display()
         );
         let ep0: Vec<_> = tr.rows.iter().filter(|r| r.episode == 0).collect();
-        let mut label = format!(
+        let label = format!(
             "{} ({})",
             sc.net,
             run.dir
@@ -128,15 +128,17 @@ pub fn run(cli: &Cli, a: &FluctuationArgs) -> Result<()> {
                 .map(|n| n.to_string_lossy().to_string())
                 .unwrap_or_default()
         );
+        // The filter diagnostics (how much state survives each step, per ODE layer) go in the
+        // action panel's legend only, so the state panel's legend stays narrow.
+        let mut action_label = label.clone();
         if !tr.retention.is_empty() {
-            // The filter diagnostics: how much state survives each step, per ODE layer.
             let d = smode::nets::retention::describe(&tr.retention);
             println!("  retention per step: {d}");
-            label.push_str(&format!(" [{d}]"));
+            action_label.push_str(&format!(" [{d}]"));
         }
         let x: Vec<f64> = ep0.iter().map(|r| r.t as f64).collect();
         action_series.push(Series {
-            label: label.clone(),
+            label: action_label,
             x: x.clone(),
             y: ep0.iter().map(|r| r.action[0]).collect(),
             band: None,
