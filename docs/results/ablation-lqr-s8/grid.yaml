@@ -10,7 +10,7 @@ levels:
 - 0.4
 - 0.5
 - 0.6
-seeds: 2
+seeds: 3
 steps: 40000
 eval_episodes: 20
 mpc_baseline: false
