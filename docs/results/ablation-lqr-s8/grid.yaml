@@ -10,7 +10,7 @@ levels:
 - 0.4
 - 0.5
 - 0.6
-seeds: 3
+seeds: 5
 steps: 40000
 eval_episodes: 20
 mpc_baseline: false
