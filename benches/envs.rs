@@ -68,7 +68,7 @@ fn main() -> anyhow::Result<()> {
         let mut rng = ChaCha12Rng::seed_from_u64(0);
 
         // smode's env through the Env trait, as training uses it.
-        let mut env = smode::envs::make_env(name, &Default::default())?;
+        let mut env = smode::envs::make_env(smode::envs::EnvKind::Mujoco(task), &Default::default())?;
         let act_dim = env.act_dim();
         let mut runs = Vec::new();
         for _ in 0..REPEATS {
@@ -137,11 +137,11 @@ fn main() -> anyhow::Result<()> {
         let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
         for n in [2usize, 4] {
             let sc = smode::scenario::Scenario {
-                env: name.into(),
+                env: name.parse()?,
                 num_envs: n,
                 ..Default::default()
             };
-            let mut envs = smode::algos::collect::Envs::new(&sc)?;
+            let mut envs = smode::algos::collect::Envs::new(sc.env, &sc.env_config, &sc.noise, sc.seed, sc.num_envs)?;
             let mut runs = Vec::new();
             for _ in 0..REPEATS {
                 let iters = STEPS / n;

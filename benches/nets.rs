@@ -34,7 +34,7 @@ fn main() -> anyhow::Result<()> {
         }
         let map = VarMap::new();
         let actor = build_actor(
-            net,
+            net.parse().unwrap(),
             &nets,
             obs_dim,
             act_dim,

@@ -38,7 +38,7 @@ fn main() -> anyhow::Result<()> {
                 continue;
             }
             let cfg = DsacConfig::default();
-            let mut agent = Dsac::new(&cfg, net, &nets, obs_dim, act_dim, 0, 1)?;
+            let mut agent = Dsac::new(&cfg, net.parse()?, &nets, obs_dim, act_dim, 0, 1)?;
             let b = 256;
             let dev = Device::Cpu;
             let batch = Batch {

@@ -44,7 +44,7 @@ pub fn save(path: &Path, header: &Header, tensors: &HashMap<String, Tensor>) -> 
 }
 
 /// [`save`] with extra metadata entries (strings, so f64 values survive exactly: the training
-/// loop keeps its resume state there, see `algos::trainer`). Header keys win over `extra`.
+/// loop keeps its resume state there, see `trainer`). Header keys win over `extra`.
 pub fn save_with_meta(
     path: &Path,
     header: &Header,
@@ -294,108 +294,4 @@ pub fn load_into(
         var.set(&t.to_dtype(var.dtype())?)?;
     }
     Ok(())
-}
-
-/// A trained policy read back from a run directory.
-pub struct TrainedRun {
-    pub dir: std::path::PathBuf,
-    pub scenario: crate::scenario::Scenario,
-    pub actor: Box<dyn crate::nets::Actor>,
-    pub header: HashMap<String, String>,
-    _vars: VarMap,
-}
-
-/// The head each algorithm trains its actor with.
-pub fn head_for(algo: &str) -> crate::nets::Head {
-    match algo {
-        "dsac" | "sac" => crate::nets::Head::Gaussian,
-        _ => crate::nets::Head::Deterministic,
-    }
-}
-
-/// Load `<dir>/config.yaml` and `<dir>/checkpoints/<which>.safetensors` into a fresh actor.
-pub fn load_run(dir: &Path, which: &str) -> Result<TrainedRun> {
-    load_run_with(dir, which, &[])
-}
-
-/// [`load_run`] with `--set`-style overrides applied on top of the run's config.yaml, for
-/// settings that change how the same weights act (e.g. `nets.smode.reset_state_every_step`).
-/// An override that changes a shape fails the checkpoint load with its usual message.
-pub fn load_run_with(
-    dir: &Path,
-    which: &str,
-    overrides: &[(String, String)],
-) -> Result<TrainedRun> {
-    if which != "last" && which != "best" {
-        return Err(Error::config(format!(
-            "--checkpoint {which}: use last or best"
-        )));
-    }
-    if !dir.is_dir() {
-        let what = if dir.exists() {
-            "is not a directory"
-        } else {
-            "does not exist"
-        };
-        return Err(Error::config(format!(
-            "run directory {} {what}; pass --run <dir> of a trained run",
-            dir.display()
-        )));
-    }
-    let cfg_path = dir.join(crate::rundir::CONFIG_FILE);
-    if !cfg_path.is_file() {
-        return Err(Error::config(format!(
-            "{} has no {}; it is not an smode run directory",
-            dir.display(),
-            crate::rundir::CONFIG_FILE
-        )));
-    }
-    let scenario = crate::scenario::Scenario::load_saved(&cfg_path, overrides)?;
-    let path = dir
-        .join(crate::rundir::CHECKPOINT_DIR)
-        .join(format!("{which}.safetensors"));
-    if path.is_dir() {
-        return Err(Error::config(format!(
-            "{} is a directory, not a checkpoint file",
-            path.display()
-        )));
-    }
-    if !path.is_file() {
-        return Err(Error::config(format!(
-            "{} is missing; the run has not reached its first evaluation yet",
-            path.display()
-        )));
-    }
-    let loaded = load(&path)?;
-    let env = crate::envs::make_env(&scenario.env, &scenario.env_config)?;
-    let algo = crate::algos::canonical_algo(scenario.algo_name())?;
-    check_header(
-        &path,
-        &loaded.meta,
-        &[
-            ("env", scenario.env.clone()),
-            ("net", scenario.net.clone()),
-            ("algo", algo.to_string()),
-            ("obs_dim", env.obs_dim().to_string()),
-            ("act_dim", env.act_dim().to_string()),
-        ],
-    )?;
-    let vars = VarMap::new();
-    let vb = crate::params::seeded_var_builder(&vars, 0, DType::F32);
-    let actor = crate::nets::build_actor(
-        &scenario.net,
-        &scenario.nets,
-        env.obs_dim(),
-        env.act_dim(),
-        head_for(algo),
-        vb.pp("actor"),
-    )?;
-    load_into(&path, &vars, &loaded.tensors, "actor.")?;
-    Ok(TrainedRun {
-        dir: dir.to_path_buf(),
-        scenario,
-        actor,
-        header: loaded.meta,
-        _vars: vars,
-    })
 }

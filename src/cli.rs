@@ -3,6 +3,11 @@
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
+use smode::ablation::What;
+use smode::algos::AlgoKind;
+use smode::envs::{EnvKind, NoiseKind};
+use smode::kind::KindParser;
+use smode::nets::NetKind;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -61,14 +66,14 @@ pub struct PlotArgs {
 
 #[derive(Args, Debug)]
 pub struct AblateArgs {
-    /// Task: lqr (regularisers, spectral-norm) or vehicle-dlc (nets, paper Table 1); default:
-    /// the grid file's env, else lqr.
-    #[arg(long)]
-    pub env: Option<String>,
+    /// Task of the grid: lqr (regularisers, spectral-norm), vehicle-dlc (nets, paper Table 1),
+    /// walker2d or humanoid (spectral-norm); default: the grid file's env, else lqr.
+    #[arg(long, value_parser = KindParser::<EnvKind>::new())]
+    pub env: Option<EnvKind>,
     /// regularisers (paper Fig. 3), spectral-norm (paper Table 4) or nets (paper Table 1: MLP,
     /// SmODE, LipsNet, LTC); default: the grid file's what, else regularisers.
-    #[arg(long)]
-    pub what: Option<String>,
+    #[arg(long, value_parser = KindParser::<What>::new())]
+    pub what: Option<What>,
     /// Grid file (default: the built-in grid of --env and --what, e.g.
     /// scenarios/ablation-lqr.yaml, scenarios/table1-vehicle.yaml).
     #[arg(long)]
@@ -103,8 +108,8 @@ pub struct FluctuationArgs {
     #[arg(long, value_name = "L|level1|level2", allow_negative_numbers = true)]
     pub noise: Option<String>,
     /// Observation noise kind (default: each run's own).
-    #[arg(long)]
-    pub noise_kind: Option<String>,
+    #[arg(long, value_parser = KindParser::<NoiseKind>::new())]
+    pub noise_kind: Option<NoiseKind>,
     /// Episodes per run.
     #[arg(long, default_value_t = 5)]
     pub episodes: usize,
@@ -130,8 +135,8 @@ pub struct FluctuationArgs {
 #[derive(Args, Debug)]
 pub struct RolloutArgs {
     /// MuJoCo task (walker2d, hopper, ... or a Gymnasium id such as Walker2d-v5).
-    #[arg(long)]
-    pub env: String,
+    #[arg(long, value_parser = KindParser::<EnvKind>::new())]
+    pub env: EnvKind,
     /// JSON file {"qpos": [...], "qvel": [...]}: the full MuJoCo state to start from.
     #[arg(long)]
     pub init_state: PathBuf,
@@ -145,15 +150,15 @@ pub struct TrainArgs {
     /// Scenario YAML holding every setting; flags below override it.
     #[arg(long)]
     pub scenario: Option<PathBuf>,
-    /// Task: lqr.
-    #[arg(long)]
-    pub env: Option<String>,
-    /// Actor network: mlp, lipsnet, ltc, smode.
-    #[arg(long)]
-    pub net: Option<String>,
-    /// Algorithm (default: the task's own; lqr → infadp).
-    #[arg(long)]
-    pub algo: Option<String>,
+    /// Task (default: the scenario's, else lqr). MuJoCo tasks also take their Gymnasium id.
+    #[arg(long, value_parser = KindParser::<EnvKind>::new())]
+    pub env: Option<EnvKind>,
+    /// Actor network.
+    #[arg(long, value_parser = KindParser::<NetKind>::new())]
+    pub net: Option<NetKind>,
+    /// Algorithm (default: the task's own: infadp for lqr and the vehicle tasks, dsac for MuJoCo).
+    #[arg(long, value_parser = KindParser::<AlgoKind>::new())]
+    pub algo: Option<AlgoKind>,
     /// Environment steps to train for.
     #[arg(long)]
     pub steps: Option<u64>,
@@ -161,9 +166,9 @@ pub struct TrainArgs {
     /// level1/level2, the task's two default levels (docs/envs.md).
     #[arg(long, value_name = "L|level1|level2", allow_negative_numbers = true)]
     pub noise: Option<String>,
-    /// Observation noise kind: gaussian or uniform.
-    #[arg(long)]
-    pub noise_kind: Option<String>,
+    /// Observation noise kind.
+    #[arg(long, value_parser = KindParser::<NoiseKind>::new())]
+    pub noise_kind: Option<NoiseKind>,
     /// Override any scenario value: --set infadp.actor_lr=3e-4 (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
@@ -192,8 +197,8 @@ pub struct EvalArgs {
     #[arg(long, value_name = "L|level1|level2", allow_negative_numbers = true)]
     pub noise: Option<String>,
     /// Observation noise kind (default: the run's own).
-    #[arg(long)]
-    pub noise_kind: Option<String>,
+    #[arg(long, value_parser = KindParser::<NoiseKind>::new())]
+    pub noise_kind: Option<NoiseKind>,
     /// Evaluation episodes.
     #[arg(long, default_value_t = 20)]
     pub episodes: usize,
@@ -208,9 +213,9 @@ pub struct EvalArgs {
     /// task's model with noise-free observations, as the paper's baseline; needs --env).
     #[arg(long)]
     pub controller: Option<String>,
-    /// Task for --controller (vehicle-dlc, vehicle-sine).
-    #[arg(long)]
-    pub env: Option<String>,
+    /// Task for --controller (one with a model: lqr, vehicle-dlc, vehicle-sine).
+    #[arg(long, value_parser = KindParser::<EnvKind>::new())]
+    pub env: Option<EnvKind>,
 }
 
 impl Cli {

@@ -127,11 +127,11 @@ fn trace_with(
     let mut env = NoisyEnv::new(
         env,
         noise,
-        crate::params::sub_seed(seed, crate::algos::trainer::SEED_EVAL_NOISE),
+        crate::params::sub_seed(seed, crate::params::SEED_EVAL_NOISE),
     );
     let mut rng = ChaCha12Rng::seed_from_u64(crate::params::sub_seed(
         seed,
-        crate::algos::trainer::SEED_EVAL_ENV,
+        crate::params::SEED_EVAL_ENV,
     ));
     let (mut rows, mut returns, mut fls, mut hfs) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new());

@@ -12,6 +12,7 @@ pub mod curves;
 pub mod envs;
 pub mod error;
 pub mod fluctuation;
+pub mod kind;
 pub mod metrics;
 pub mod nets;
 pub mod optim;
@@ -21,5 +22,7 @@ pub mod progress;
 pub mod riccati;
 pub mod rundir;
 pub mod scenario;
+pub mod trained;
+pub mod trainer;
 
 pub use error::{Error, Result};

@@ -140,6 +140,17 @@ pub fn vars_with_prefix(map: &VarMap, prefix: &str) -> Vec<(String, Var)> {
     v
 }
 
+/// Seed purposes for [`sub_seed`], so each random stream is independent of the others.
+pub const SEED_WEIGHTS: u64 = 1;
+pub const SEED_ENV: u64 = 2;
+pub const SEED_TRAIN_NOISE: u64 = 3;
+pub const SEED_EXPLORE: u64 = 4;
+pub const SEED_REPLAY: u64 = 5;
+pub const SEED_EVAL_ENV: u64 = 6;
+pub const SEED_EVAL_NOISE: u64 = 7;
+/// Noise drawn inside updates (reparameterised actions, target smoothing, rollout noise).
+pub const SEED_UPDATE_NOISE: u64 = 8;
+
 /// Derive independent seeds for separate purposes (weights, env, noise, buffer) from one run seed.
 pub fn sub_seed(seed: u64, purpose: u64) -> u64 {
     // splitmix64 of (seed, purpose): distinct purposes give uncorrelated streams.

@@ -7,21 +7,28 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 use serde_yaml_ng::Value;
 
+use crate::algos::AlgoKind;
 use crate::algos::dsac::DsacConfig;
 use crate::algos::infadp::InfadpConfig;
 use crate::algos::sac::SacConfig;
 use crate::algos::td3::Td3Config;
-use crate::envs::NoiseSpec;
-use crate::nets::NetsConfig;
+use crate::envs::mujoco::Task;
+use crate::envs::vehicle::RefPath;
+use crate::envs::{EnvKind, NoiseSpec};
+use crate::kind::Kind;
+use crate::nets::{NetKind, NetsConfig};
 use crate::{Error, Result};
+
+pub use crate::envs::EnvConfig;
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct Scenario {
-    pub env: String,
-    pub net: String,
-    /// Empty: the env's default algorithm.
-    pub algo: String,
+    pub env: EnvKind,
+    pub net: NetKind,
+    /// Unset (written as ''): the task's default algorithm ([`AlgoKind::default_for`]).
+    #[serde(with = "algo_or_default")]
+    pub algo: Option<AlgoKind>,
     pub seed: u64,
     /// Environment steps to train for (summed over all environments).
     pub steps: u64,
@@ -72,9 +79,9 @@ impl Preset {
 impl Default for Scenario {
     fn default() -> Self {
         Scenario {
-            env: "lqr".into(),
-            net: "mlp".into(),
-            algo: String::new(),
+            env: EnvKind::Lqr,
+            net: NetKind::Mlp,
+            algo: None,
             seed: 0,
             steps: 80_000,
             num_envs: 1,
@@ -87,31 +94,6 @@ impl Default for Scenario {
             td3: Td3Config::default(),
             eval: EvalConfig::default(),
             preset: Preset::Default,
-        }
-    }
-}
-
-/// Task options. Fields a task does not use are ignored by it (documented per task).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct EnvConfig {
-    /// LQR: lower corner of the uniform initial-state box.
-    pub init_low: Vec<f64>,
-    /// LQR: upper corner of the uniform initial-state box.
-    pub init_high: Vec<f64>,
-    /// vehicle-dlc / vehicle-sine: overrides of the vehicle task's settings
-    /// (`envs::vehicle::VehicleConfig`; unset fields keep their defaults). Other tasks ignore it.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub vehicle: Option<crate::envs::vehicle::VehicleConfig>,
-}
-
-impl Default for EnvConfig {
-    fn default() -> Self {
-        // GOPS s2a1 train_space: mean 0 ± 1·std with std 1.
-        EnvConfig {
-            init_low: vec![-1.0, -1.0],
-            init_high: vec![1.0, 1.0],
-            vehicle: None,
         }
     }
 }
@@ -157,7 +139,7 @@ impl Scenario {
                     .and_then(|(_, v)| v.get("env").and_then(|e| e.as_str().map(str::to_string)))
             })
             .unwrap_or_else(|| "lqr".to_string());
-        let mut value = match builtin(&env) {
+        let mut value = match EnvKind::parse(&env).ok().and_then(builtin) {
             Some((name, text)) => serde_yaml_ng::from_str(text)
                 .map_err(|e| Error::config(format!("built-in {name}: {e}")))?,
             None => Value::Mapping(Default::default()),
@@ -224,46 +206,15 @@ impl Scenario {
     }
 
     pub fn validate(&self) -> std::result::Result<(), String> {
-        crate::envs::canonical_env(&self.env).map_err(|e| e.to_string())?;
-        crate::nets::canonical_net(&self.net).map_err(|e| e.to_string())?;
-        if !self.algo.is_empty() {
-            crate::algos::canonical_algo(&self.algo).map_err(|e| e.to_string())?;
-        } else if crate::algos::canonical_algo(self.algo_name()).is_err() {
+        if self.algo().needs_model() && !self.env.has_model() {
             return Err(format!(
-                "{} trains with {} by default, which smode does not implement yet (available: {}); \
-                 MuJoCo tasks can be replayed with `smode rollout` but not trained yet",
-                self.env,
-                self.algo_name(),
-                crate::algos::ALGO_NAMES.join(", ")
-            ));
-        }
-        if crate::algos::canonical_algo(self.algo_name()).ok() == Some("infadp")
-            && crate::envs::make_model(&self.env, &self.env_config)
-                .map_err(|e| e.to_string())?
-                .is_none()
-        {
-            return Err(format!(
-                "infadp needs a differentiable model of the task and {} has none; use --algo dsac, sac or td3",
+                "{} needs a differentiable model of the task and {} has none; use --algo dsac, sac or td3",
+                self.algo(),
                 self.env
             ));
         }
         // A setting the task does not read would be silently ignored: say so instead.
-        let env = crate::envs::canonical_env(&self.env).map_err(|e| e.to_string())?;
-        let d = EnvConfig::default();
-        if env != "lqr"
-            && (self.env_config.init_low != d.init_low || self.env_config.init_high != d.init_high)
-        {
-            return Err(format!(
-                "env_config.init_low/init_high are LQR's initial-state box and {env} does not use \
-                 them; remove them"
-            ));
-        }
-        if !env.starts_with("vehicle") && self.env_config.vehicle.is_some() {
-            return Err(format!(
-                "env_config.vehicle holds the vehicle tasks' settings and {env} does not use \
-                 them; remove it"
-            ));
-        }
+        self.env_config.check_used_by(self.env)?;
         if self.steps == 0 {
             return Err("steps must be at least 1".into());
         }
@@ -287,30 +238,56 @@ impl Scenario {
         self.dsac.validate()?;
         self.sac.validate()?;
         self.td3.validate()?;
-        if self.env_config.init_low.len() != self.env_config.init_high.len()
-            || self
-                .env_config
-                .init_low
-                .iter()
-                .zip(&self.env_config.init_high)
-                // The box is sampled uniformly: its width must be finite too.
-                .any(|(l, h)| !(l <= h) || !(h - l).is_finite())
-        {
-            return Err(
-                "env_config.init_low and init_high must be finite, of equal length, low <= high, with a finite width"
-                    .into(),
-            );
-        }
         Ok(())
     }
 
-    /// The algorithm this run uses (the env's default when unset).
-    pub fn algo_name(&self) -> &str {
-        if self.algo.is_empty() {
-            crate::envs::default_algo(&self.env)
-        } else {
-            &self.algo
+    /// The algorithm this run uses (the task's default when unset).
+    pub fn algo(&self) -> AlgoKind {
+        self.algo.unwrap_or_else(|| AlgoKind::default_for(self.env))
+    }
+
+    /// The first setting (as a dotted key) in which two scenarios differ, other than `steps`
+    /// (`train --resume` may change only the budget), as (key, this value, the other's).
+    pub fn first_difference(&self, other: &Scenario) -> Option<(String, String, String)> {
+        let (a, b) = (self, other);
+        fn flatten(prefix: &str, v: &serde_yaml_ng::Value, out: &mut Vec<(String, String)>) {
+            match v {
+                serde_yaml_ng::Value::Mapping(m) => {
+                    for (k, v) in m {
+                        let k = k.as_str().unwrap_or_default();
+                        let key = if prefix.is_empty() {
+                            k.to_string()
+                        } else {
+                            format!("{prefix}.{k}")
+                        };
+                        flatten(&key, v, out);
+                    }
+                }
+                other => out.push((
+                    prefix.to_string(),
+                    serde_yaml_ng::to_string(other)
+                        .unwrap_or_default()
+                        .trim()
+                        .to_string(),
+                )),
+            }
         }
+        let parse = |s: &Scenario| {
+            let mut out = Vec::new();
+            let v: serde_yaml_ng::Value = serde_yaml_ng::from_str(&s.to_yaml()).unwrap_or_default();
+            flatten("", &v, &mut out);
+            out
+        };
+        let (fa, fb) = (parse(a), parse(b));
+        for ((ka, va), (kb, vb)) in fa.iter().zip(&fb) {
+            if ka != kb {
+                return Some((ka.clone(), va.clone(), format!("(missing; {kb} = {vb})")));
+            }
+            if ka != "steps" && va != vb {
+                return Some((ka.clone(), va.clone(), vb.clone()));
+            }
+        }
+        None
     }
 
     pub fn to_yaml(&self) -> String {
@@ -357,16 +334,20 @@ pub fn set_path(root: &mut Value, key: &str, raw: &str) -> Result<()> {
 /// the config reused for another task, does not leave a stale name behind.
 fn resolve_noise_level(value: &mut Value) -> std::result::Result<(), String> {
     let env = match value.get("env") {
-        Some(Value::String(e)) => e.clone(),
+        // An unknown name: validation reports it, with the valid ones.
+        Some(Value::String(e)) => match EnvKind::parse(e) {
+            Ok(k) => k,
+            Err(_) => return Ok(()),
+        },
         Some(_) => return Ok(()), // serde reports the wrong type
-        None => "lqr".to_string(),
+        None => EnvKind::Lqr,
     };
     let Some(noise) = value.get_mut("noise").and_then(Value::as_mapping_mut) else {
         return Ok(());
     };
     let mut spec = NoiseSpec::default();
     match noise.get("level") {
-        Some(Value::String(s)) => spec.set_level(s, &env)?,
+        Some(Value::String(s)) => spec.set_level(s, env)?,
         level @ (Some(Value::Number(_)) | None) => {
             let n = level
                 .and_then(Value::as_f64)
@@ -374,10 +355,7 @@ fn resolve_noise_level(value: &mut Value) -> std::result::Result<(), String> {
             let Some(name) = noise.get("level_name").and_then(Value::as_str) else {
                 return Ok(());
             };
-            if crate::envs::canonical_env(&env).is_err() {
-                return Ok(()); // validation names the unknown env
-            }
-            spec.set_level(name, &env).map_err(|_| {
+            spec.set_level(name, env).map_err(|_| {
                 format!(
                     "noise.level_name '{name}' must be {}; select a level by name with noise.level",
                     crate::envs::LEVEL_NAMES.join(" or ")
@@ -391,7 +369,7 @@ fn resolve_noise_level(value: &mut Value) -> std::result::Result<(), String> {
         // A list, mapping or null: the same error as a bad string, naming the choices.
         Some(other) => {
             let text = serde_yaml_ng::to_string(other).unwrap_or_default();
-            spec.set_level(&text.trim().replace('\n', " "), &env)?
+            spec.set_level(&text.trim().replace('\n', " "), env)?
         }
     }
     noise.insert("level".into(), Value::Number(spec.level.into()));
@@ -403,81 +381,28 @@ fn resolve_noise_level(value: &mut Value) -> std::result::Result<(), String> {
 }
 
 /// The built-in scenario of a task (the paper's settings for it), if it has one.
-pub fn builtin(env: &str) -> Option<(&'static str, &'static str)> {
-    match crate::envs::canonical_env(env).ok()? {
-        "lqr" => Some((
-            "scenarios/lqr-infadp.yaml",
-            include_str!("../scenarios/lqr-infadp.yaml"),
-        )),
-        "vehicle-dlc" => Some((
-            "scenarios/vehicle-dlc-infadp.yaml",
-            include_str!("../scenarios/vehicle-dlc-infadp.yaml"),
-        )),
-        "vehicle-sine" => Some((
-            "scenarios/vehicle-sine-infadp.yaml",
-            include_str!("../scenarios/vehicle-sine-infadp.yaml"),
-        )),
-        "walker2d" => Some((
-            "scenarios/walker2d-dsac.yaml",
-            include_str!("../scenarios/walker2d-dsac.yaml"),
-        )),
-        // The other MuJoCo tasks of the paper (App. E, Table 11): Table 10's DSAC-T settings
-        // with each task's λ1, λ2 and SmODE neurons.
-        "humanoid" => Some((
-            "scenarios/humanoid-dsac.yaml",
-            include_str!("../scenarios/humanoid-dsac.yaml"),
-        )),
-        "pusher" => Some((
-            "scenarios/pusher-dsac.yaml",
-            include_str!("../scenarios/pusher-dsac.yaml"),
-        )),
-        "hopper" => Some((
-            "scenarios/hopper-dsac.yaml",
-            include_str!("../scenarios/hopper-dsac.yaml"),
-        )),
-        "reacher" => Some((
-            "scenarios/reacher-dsac.yaml",
-            include_str!("../scenarios/reacher-dsac.yaml"),
-        )),
-        "ant" => Some((
-            "scenarios/ant-dsac.yaml",
-            include_str!("../scenarios/ant-dsac.yaml"),
-        )),
-        "inverted-double-pendulum" => Some((
-            "scenarios/inverted-double-pendulum-dsac.yaml",
-            include_str!("../scenarios/inverted-double-pendulum-dsac.yaml"),
-        )),
-        _ => None,
+pub fn builtin(env: EnvKind) -> Option<(&'static str, &'static str)> {
+    macro_rules! file {
+        ($name:literal) => {
+            Some((concat!("scenarios/", $name), include_str!(concat!("../scenarios/", $name))))
+        };
     }
-}
-
-/// The built-in grid of `smode ablate --env <env> --what <what>`, if there is one.
-pub fn builtin_ablation(
-    env: &str,
-    what: crate::ablation::What,
-) -> Option<(&'static str, &'static str)> {
-    use crate::ablation::What;
-    match (crate::envs::canonical_env(env).ok()?, what) {
-        // Paper §4.4 / Fig. 3 and Table 4: one LQR grid serves both SmODE ablations.
-        ("lqr", What::Regularisers | What::SpectralNorm) => Some((
-            "scenarios/ablation-lqr.yaml",
-            include_str!("../scenarios/ablation-lqr.yaml"),
-        )),
-        // Paper Table 4: spectral normalisation on and off, Walker2d and Humanoid.
-        ("walker2d", What::SpectralNorm) => Some((
-            "scenarios/ablation-walker2d-sn.yaml",
-            include_str!("../scenarios/ablation-walker2d-sn.yaml"),
-        )),
-        ("humanoid", What::SpectralNorm) => Some((
-            "scenarios/ablation-humanoid-sn.yaml",
-            include_str!("../scenarios/ablation-humanoid-sn.yaml"),
-        )),
-        // Paper §4.2 / Table 1: the four networks on the double lane change.
-        ("vehicle-dlc", What::Nets) => Some((
-            "scenarios/table1-vehicle.yaml",
-            include_str!("../scenarios/table1-vehicle.yaml"),
-        )),
-        _ => None,
+    match env {
+        EnvKind::Lqr => file!("lqr-infadp.yaml"),
+        EnvKind::Vehicle(RefPath::DoubleLaneChange) => file!("vehicle-dlc-infadp.yaml"),
+        EnvKind::Vehicle(RefPath::Sine) => file!("vehicle-sine-infadp.yaml"),
+        EnvKind::Mujoco(task) => match task {
+            Task::Walker2d => file!("walker2d-dsac.yaml"),
+            // The other MuJoCo tasks of the paper (App. E, Table 11): Table 10's DSAC-T
+            // settings with each task's λ1, λ2 and SmODE neurons.
+            Task::Humanoid => file!("humanoid-dsac.yaml"),
+            Task::Pusher => file!("pusher-dsac.yaml"),
+            Task::Hopper => file!("hopper-dsac.yaml"),
+            Task::Reacher => file!("reacher-dsac.yaml"),
+            Task::Ant => file!("ant-dsac.yaml"),
+            Task::InvertedDoublePendulum => file!("inverted-double-pendulum-dsac.yaml"),
+            Task::HalfCheetah | Task::InvertedPendulum | Task::Swimmer => None,
+        },
     }
 }
 
@@ -516,5 +441,26 @@ fn merge(base: &mut Value, top: Value) {
             }
         }
         (b, t) => *b = t,
+    }
+}
+
+/// `algo: ''` (or absent) is the task's default algorithm, as in configs written before the
+/// field was typed.
+mod algo_or_default {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    use crate::algos::AlgoKind;
+    use crate::kind::Kind;
+
+    pub fn serialize<S: Serializer>(v: &Option<AlgoKind>, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(v.map(|a| a.name()).unwrap_or(""))
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<AlgoKind>, D::Error> {
+        let s = String::deserialize(d)?;
+        if s.trim().is_empty() {
+            return Ok(None);
+        }
+        AlgoKind::parse(&s).map(Some).map_err(serde::de::Error::custom)
     }
 }

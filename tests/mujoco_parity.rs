@@ -194,19 +194,20 @@ fn gym_xml_loads_and_steps_through_mujoco_rs() {
 #[test]
 fn gymnasium_ids_and_registration() {
     quiet_mujoco();
-    use smode::envs::{canonical_env, default_algo, make_model};
+    use smode::algos::AlgoKind;
+    use smode::envs::{EnvKind, make_model};
     let cfg = smode::scenario::EnvConfig::default();
+    let parse = |s: &str| s.parse::<EnvKind>();
     for task in Task::ALL {
-        assert_eq!(canonical_env(task.gym_id()).unwrap(), task.name());
-        assert_eq!(
-            canonical_env(&task.gym_id().to_ascii_uppercase()).unwrap(),
-            task.name()
-        );
-        assert_eq!(canonical_env(task.name()).unwrap(), task.name());
-        assert_eq!(default_algo(task.name()), "dsac");
-        assert!(make_model(task.name(), &cfg).unwrap().is_none());
+        let kind = EnvKind::Mujoco(task);
+        assert_eq!(parse(task.gym_id()).unwrap(), kind);
+        assert_eq!(parse(&task.gym_id().to_ascii_uppercase()).unwrap(), kind);
+        assert_eq!(parse(task.name()).unwrap(), kind);
+        assert_eq!(kind.as_str(), task.name());
+        assert_eq!(AlgoKind::default_for(kind), AlgoKind::Dsac);
+        assert!(make_model(kind, &cfg).unwrap().is_none());
     }
-    assert!(canonical_env("Walker2d-v4").is_err());
+    assert!(parse("Walker2d-v4").is_err());
 }
 
 #[test]
@@ -251,14 +252,14 @@ fn random_action_smoke_all_tasks_with_noise() {
     use smode::envs::{NoiseKind, NoiseSpec, NoisyEnv, make_env};
     let cfg = smode::scenario::EnvConfig::default();
     let start = std::time::Instant::now();
-    for task in smode::envs::ENV_NAMES {
+    for &task in <smode::envs::EnvKind as smode::kind::Kind>::all() {
         // Each task's stronger default level (issue #4, acceptance item 3).
         let mut spec = NoiseSpec {
             kind: NoiseKind::Gaussian,
             ..NoiseSpec::default()
         };
         spec.set_level("level2", task).unwrap();
-        assert_eq!(spec.level, smode::envs::noise_levels(task).unwrap()[1]);
+        assert_eq!(spec.level, task.noise_levels()[1]);
         let mut env = NoisyEnv::new(make_env(task, &cfg).unwrap(), spec, 3);
         let (obs_dim, act_dim) = (env.inner.obs_dim(), env.inner.act_dim());
         let mut rng = ChaCha12Rng::seed_from_u64(11);

@@ -50,7 +50,7 @@ fn replays_and_stops_after_termination() {
     let rows: String = (0..200).map(|_| "1.0, -1.0, 1.0\n").collect();
     let actions = write(dir.path(), "actions.csv", &rows);
     let out = dir.path().join("out.csv");
-    let n = rollout("Hopper-v5", &init, &actions, &out).unwrap();
+    let n = rollout(Task::Hopper, &init, &actions, &out).unwrap();
     assert!(n > 0 && n < 200, "terminated early, got {n} rows");
 
     // Same thing through the env directly.
@@ -90,7 +90,7 @@ fn bad_inputs_give_one_line_config_errors() {
     let out = d.join("out.csv");
     let good_init = write(d, "init.json", &init_json(&[0.0; 3], &[0.0; 3]));
     let good_actions = write(d, "a.csv", "0.1\n-0.2\n");
-    let env = "inverted-double-pendulum";
+    let env = Task::InvertedDoublePendulum;
 
     // Works with good files.
     assert_eq!(rollout(env, &good_init, &good_actions, &out).unwrap(), 2);
@@ -155,9 +155,4 @@ fn bad_inputs_give_one_line_config_errors() {
         m.contains("empty.csv") && m.contains("no action rows"),
         "{m}"
     );
-
-    match rollout("lqr", &good_init, &good_actions, &out) {
-        Err(Error::UnknownName { .. }) => {}
-        other => panic!("expected UnknownName, got {other:?}"),
-    }
 }

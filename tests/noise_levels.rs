@@ -3,7 +3,8 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha12Rng;
-use smode::envs::make_env;
+use smode::envs::{EnvKind, make_env};
+use smode::kind::Kind;
 use smode::envs::mujoco::Task;
 use smode::scenario::Scenario;
 
@@ -18,7 +19,7 @@ fn quiet_mujoco() {
 /// Per-dimension standard deviations of the noise-free observation over `steps` uniformly random
 /// agent actions, resetting at episode ends (reset observations included).
 fn obs_std(task: &str, steps: usize, seed: u64) -> Vec<f64> {
-    let mut env = make_env(task, &smode::scenario::EnvConfig::default()).unwrap();
+    let mut env = make_env(task.parse().unwrap(), &smode::scenario::EnvConfig::default()).unwrap();
     let mut rng = ChaCha12Rng::seed_from_u64(seed);
     let n = env.obs_dim();
     let (mut sum, mut sq, mut count) = (vec![0.0; n], vec![0.0; n], 0.0);
@@ -137,19 +138,19 @@ fn stored_levels_track_the_observation_scale() {
 /// Every task has two levels, level1 < level2, and `--env` names and Gymnasium ids agree.
 #[test]
 fn every_task_has_two_increasing_levels() {
-    for env in smode::envs::ENV_NAMES {
-        let [l1, l2] = smode::envs::noise_levels(env).unwrap();
+    for env in EnvKind::all() {
+        let [l1, l2] = env.noise_levels();
         assert!(0.0 < l1 && l1 < l2, "{env}: {l1} {l2}");
     }
     for task in Task::ALL {
         assert_eq!(
-            smode::envs::noise_levels(task.gym_id()).unwrap(),
+            task.gym_id().parse::<EnvKind>().unwrap().noise_levels(),
             task.noise_levels()
         );
     }
-    assert_eq!(smode::envs::noise_levels("lqr").unwrap(), [0.1, 0.3]);
+    assert_eq!(EnvKind::Lqr.noise_levels(), [0.1, 0.3]);
     assert_eq!(
-        smode::envs::noise_levels("vehicle-sine").unwrap(),
+        "vehicle-sine".parse::<EnvKind>().unwrap().noise_levels(),
         [0.05, 0.2]
     );
 }
@@ -164,10 +165,10 @@ fn load(file: Option<&std::path::Path>, sets: &[(&str, &str)]) -> smode::Result<
 
 #[test]
 fn level_names_resolve_against_the_final_task() {
-    for env in smode::envs::ENV_NAMES {
-        let levels = smode::envs::noise_levels(env).unwrap();
+    for env in EnvKind::all() {
+        let levels = env.noise_levels();
         for (i, name) in ["level1", "Level2"].iter().enumerate() {
-            let sc = load(None, &[("env", env), ("noise.level", name)]).unwrap();
+            let sc = load(None, &[("env", env.as_str()), ("noise.level", name)]).unwrap();
             assert_eq!(sc.noise.level, levels[i], "{env} {name}");
             assert_eq!(
                 sc.noise.level_name.as_deref(),

@@ -201,7 +201,7 @@ fn dsac_steps_the_actor_and_targets_every_second_update() {
     };
     let mut nets = NetsConfig::default();
     nets.mlp.hidden = vec![8];
-    let mut agent = Dsac::new(&cfg, "mlp", &nets, 3, 2, 1, 2).unwrap();
+    let mut agent = Dsac::new(&cfg, "mlp".parse().unwrap(), &nets, 3, 2, 1, 2).unwrap();
     let mut replay = Replay::new(16, 3, 2, 0);
     for i in 0..8 {
         let x = i as f64 / 8.0;
@@ -393,7 +393,7 @@ fn walker2d_builtin_scenario_is_the_paper_dsac_setup() {
         ],
     )
     .unwrap();
-    assert_eq!(sc.algo_name(), "dsac");
+    assert_eq!(sc.algo(), smode::algos::AlgoKind::Dsac);
     assert_eq!(sc.dsac.initial_alpha, 0.27);
     // 1M updates within the 1M environment steps (docs/algorithms.md).
     assert_eq!((sc.steps, sc.dsac.env_steps_per_update), (1_000_000, 1));

@@ -525,10 +525,10 @@ fn physics_faults_are_counted_by_the_training_envs() {
         set_log_config(log_config().with_logto_file(false));
     }
     let sc = smode::scenario::Scenario {
-        env: "hopper".into(),
+        env: "hopper".parse().unwrap(),
         ..Default::default()
     };
-    let mut envs = Envs::new(&sc).unwrap();
+    let mut envs = Envs::new(sc.env, &sc.env_config, &sc.noise, sc.seed, sc.num_envs).unwrap();
     let mut tensors = HashMap::new();
     let mut state = envs.save(&mut tensors);
     // Hopper: nq 6, nv 6; qvel starts at index 6 of the snapshot.
@@ -539,7 +539,7 @@ fn physics_faults_are_counted_by_the_training_envs() {
     assert_eq!(envs.faults, 1);
     assert_eq!(envs.episodes, 1);
     let saved = envs.save(&mut tensors);
-    let mut again = Envs::new(&sc).unwrap();
+    let mut again = Envs::new(sc.env, &sc.env_config, &sc.noise, sc.seed, sc.num_envs).unwrap();
     again.restore(&saved, &tensors).unwrap();
     assert_eq!(again.faults, 1);
 }

@@ -6,8 +6,15 @@
 use std::path::{Path, PathBuf};
 
 use smode::ablation::{AblationConfig, What};
-use smode::envs::{ENV_NAMES, make_env};
-use smode::scenario::{EnvConfig, Scenario, builtin, builtin_ablation};
+use smode::envs::{EnvKind, make_env};
+use smode::kind::Kind;
+use smode::nets::NetKind;
+use smode::algos::AlgoKind;
+use smode::scenario::{EnvConfig, Scenario, builtin};
+
+fn env(name: &str) -> EnvKind {
+    name.parse().unwrap()
+}
 
 /// Paper App. E, Table 11 (λ1, λ2, SmODE neurons per layer), with each task's action dimension
 /// (Gymnasium v5), which the last two layers must equal: the extracted neuron column read
@@ -26,15 +33,15 @@ fn repo() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
-fn by_env(env: &str) -> Scenario {
-    Scenario::load(None, &[("env".into(), format!("'{env}'"))])
+fn by_env(env: EnvKind) -> Scenario {
+    Scenario::load(None, &[("env".into(), env.to_string())])
         .unwrap_or_else(|e| panic!("built-in scenario of {env}: {e}"))
 }
 
 #[test]
 fn every_builtin_scenario_loads_and_validates() {
     let mut n = 0;
-    for env in ENV_NAMES {
+    for &env in EnvKind::all() {
         let Some((name, text)) = builtin(env) else {
             continue;
         };
@@ -47,7 +54,7 @@ fn every_builtin_scenario_loads_and_validates() {
             "{env}: {name}"
         );
         let sc = by_env(env);
-        assert_eq!(sc.env, *env, "{name} is not for {env}");
+        assert_eq!(sc.env, env, "{name} is not for {env}");
         sc.validate().unwrap();
         // And as a scenario file, on top of itself, it is the same scenario.
         assert_eq!(Scenario::load(Some(&path), &[]).unwrap(), sc, "{name}");
@@ -58,8 +65,9 @@ fn every_builtin_scenario_loads_and_validates() {
 
 #[test]
 fn mujoco_builtins_have_table11_values_and_matching_action_dims() {
-    let walker = by_env("walker2d");
-    for &(env, lambda1, lambda2, neurons, act_dim) in TABLE11 {
+    let walker = by_env(env("walker2d"));
+    for &(name, lambda1, lambda2, neurons, act_dim) in TABLE11 {
+        let env = self::env(name);
         let sc = by_env(env);
         let s = &sc.nets.smode;
         assert_eq!(
@@ -80,23 +88,23 @@ fn mujoco_builtins_have_table11_values_and_matching_action_dims() {
         // Table 10 is one table for every MuJoCo task: apart from the task and Table 11's three
         // values, each scenario is walker2d's.
         let mut same = sc.clone();
-        same.env = walker.env.clone();
+        same.env = walker.env;
         same.nets.smode.lambda1 = walker.nets.smode.lambda1;
         same.nets.smode.lambda2 = walker.nets.smode.lambda2;
         same.nets.smode.neurons = walker.nets.smode.neurons.clone();
         assert_eq!(same, walker, "{env} differs from walker2d beyond Table 11");
-        assert_eq!(sc.algo_name(), "dsac");
-        assert_eq!(sc.net, "smode");
+        assert_eq!(sc.algo(), AlgoKind::Dsac);
+        assert_eq!(sc.net, NetKind::Smode);
     }
 }
 
 /// A file that is a built-in ablation grid, with the (env, what) it is built in for.
-fn grid_of(name: &str) -> Option<(&'static str, What)> {
-    ENV_NAMES.iter().find_map(|env| {
-        What::ALL.into_iter().find_map(|what| {
-            builtin_ablation(env, what)
+fn grid_of(name: &str) -> Option<(EnvKind, What)> {
+    EnvKind::all().iter().find_map(|&env| {
+        What::all().iter().find_map(|&what| {
+            what.builtin_grid(env)
                 .filter(|(n, _)| *n == name)
-                .map(|_| (*env, what))
+                .map(|_| (env, what))
         })
     })
 }
@@ -110,9 +118,9 @@ fn every_scenario_file_is_a_builtin_a_grid_or_loads() {
         .collect();
     files.sort();
     assert!(files.len() >= 12, "{files:?}");
-    let builtins: Vec<&str> = ENV_NAMES
+    let builtins: Vec<&str> = EnvKind::all()
         .iter()
-        .filter_map(|e| builtin(e).map(|(n, _)| n))
+        .filter_map(|&e| builtin(e).map(|(n, _)| n))
         .collect();
     for path in &files {
         let name = format!("scenarios/{}", path.file_name().unwrap().to_string_lossy());
@@ -130,7 +138,7 @@ fn every_scenario_file_is_a_builtin_a_grid_or_loads() {
                 cfg.what.is_none_or(|w| w == what),
                 "{name} declares another what"
             );
-            cfg.env = env.into();
+            cfg.env = env;
             let jobs = smode::ablation::plan(&cfg, what, Path::new("unused"))
                 .unwrap_or_else(|e| panic!("{name}: {e}"));
             assert_eq!(
@@ -162,10 +170,11 @@ fn every_scenario_file_is_a_builtin_a_grid_or_loads() {
 /// at 0, 0.05, 0.1, 0.2, five seeds, the MPC baseline beside.
 #[test]
 fn table1_grid_is_the_papers() {
-    let (name, text) = builtin_ablation("vehicle-dlc", What::Nets).unwrap();
+    let dlc = env("vehicle-dlc");
+    let (name, text) = What::Nets.builtin_grid(dlc).unwrap();
     assert_eq!(name, "scenarios/table1-vehicle.yaml");
     let cfg: AblationConfig = serde_yaml_ng::from_str(text).unwrap();
-    assert_eq!(cfg.env, "vehicle-dlc");
+    assert_eq!(cfg.env, dlc);
     assert_eq!(cfg.what, Some(What::Nets));
     assert_eq!(cfg.noise_kind, smode::envs::NoiseKind::Gaussian);
     assert_eq!(cfg.levels, [0.0, 0.05, 0.1, 0.2]);
@@ -175,7 +184,7 @@ fn table1_grid_is_the_papers() {
     let mut nets: Vec<&str> = jobs.iter().map(|j| j.scenario.net.as_str()).collect();
     nets.dedup();
     assert_eq!(nets, ["mlp", "smode", "lipsnet", "ltc"]);
-    assert!(jobs.iter().all(|j| j.scenario.algo_name() == "infadp"));
-    assert!(builtin_ablation("vehicle-dlc", What::Regularisers).is_none());
-    assert!(builtin_ablation("lqr", What::Nets).is_none());
+    assert!(jobs.iter().all(|j| j.scenario.algo() == AlgoKind::Infadp));
+    assert!(What::Regularisers.builtin_grid(dlc).is_none());
+    assert!(What::Nets.builtin_grid(EnvKind::Lqr).is_none());
 }

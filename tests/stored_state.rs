@@ -35,10 +35,10 @@ fn collect(net: &str, steps: usize) -> (Box<dyn Actor>, Replay, Vec<(usize, Vec<
         ],
     )
     .unwrap();
-    let mut envs = Envs::new(&sc).unwrap();
+    let mut envs = Envs::new(sc.env, &sc.env_config, &sc.noise, sc.seed, sc.num_envs).unwrap();
     let vars = VarMap::new();
     let actor = build_actor(
-        net,
+        net.parse().unwrap(),
         &sc.nets,
         envs.obs_dim(),
         envs.act_dim(),

@@ -303,12 +303,12 @@ fn mpc_tracks_double_lane_change() {
     let episodes = 3;
     let seed = 0;
     let t0 = std::time::Instant::now();
-    let mpc_ev = evaluate_mpc("vehicle-dlc", &ec, episodes, seed, &MpcConfig::default()).unwrap();
+    let mpc_ev = evaluate_mpc("vehicle-dlc".parse::<smode::envs::EnvKind>().unwrap(), &ec, episodes, seed, &MpcConfig::default()).unwrap();
     let mpc_s = t0.elapsed().as_secs_f64();
-    let mut env = make_env("vehicle-dlc", &ec).unwrap();
+    let mut env = make_env("vehicle-dlc".parse::<smode::envs::EnvKind>().unwrap(), &ec).unwrap();
     let mut rng = ChaCha12Rng::seed_from_u64(smode::params::sub_seed(
         seed,
-        smode::algos::trainer::SEED_EVAL_ENV,
+        smode::params::SEED_EVAL_ENV,
     ));
     let hand = evaluate_controller(env.as_mut(), &mut HandTuned, episodes, &mut rng).unwrap();
     for (m, h) in mpc_ev.episodes.iter().zip(&hand.episodes) {
@@ -339,7 +339,7 @@ fn mpc_tracks_double_lane_change() {
     );
 
     // Lateral tracking of one episode from on-reference start, after 2 s.
-    let model = make_model("vehicle-dlc", &ec).unwrap().unwrap();
+    let model = make_model("vehicle-dlc".parse::<smode::envs::EnvKind>().unwrap(), &ec).unwrap().unwrap();
     let mut mpc = Mpc::new(model.as_ref(), MpcConfig::default()).unwrap();
     let cfg = VehicleConfig::default();
     let mut veh = Vehicle::new(cfg.clone());
@@ -372,8 +372,8 @@ fn builtin_scenarios_and_overrides() {
     use smode::scenario::Scenario;
     for env in ["vehicle-dlc", "vehicle-sine"] {
         let sc = Scenario::load(None, &[("env".into(), env.into())]).unwrap();
-        assert_eq!(sc.env, env);
-        assert_eq!(sc.algo_name(), "infadp");
+        assert_eq!(sc.env.as_str(), env);
+        assert_eq!(sc.algo(), smode::algos::AlgoKind::Infadp);
         let c = &sc.infadp;
         assert_eq!(
             (c.buffer_size, c.warmup_steps, c.batch_size),
@@ -387,7 +387,7 @@ fn builtin_scenarios_and_overrides() {
         assert_eq!(sc.nets.smode.input_hidden, vec![64, 64]);
         assert_eq!(sc.nets.smode.neurons, vec![4, 2, 2]);
         assert_eq!((sc.nets.smode.lambda1, sc.nets.smode.lambda2), (2e-2, 2e-3));
-        let e = make_env(env, &sc.env_config).unwrap();
+        let e = make_env(sc.env, &sc.env_config).unwrap();
         assert_eq!(
             (e.obs_dim(), e.act_dim(), e.state_dim(), e.max_steps()),
             (46, 2, 7, 200)
@@ -402,14 +402,14 @@ fn builtin_scenarios_and_overrides() {
         ],
     )
     .unwrap();
-    let v = VehicleConfig::from_env_config(RefPath::Sine, &sc.env_config).unwrap();
+    let v = sc.env_config.vehicle(RefPath::Sine).unwrap();
     assert_eq!(
         (v.max_steer, v.pre_horizon, v.path),
         (0.4, 5, RefPath::Sine)
     );
     assert_eq!(v.max_accel, 3.0);
     assert_eq!(
-        make_env("vehicle-sine", &sc.env_config).unwrap().obs_dim(),
+        make_env("vehicle-sine".parse::<smode::envs::EnvKind>().unwrap(), &sc.env_config).unwrap().obs_dim(),
         26
     );
     let bad = Scenario::load(
@@ -525,7 +525,7 @@ fn measure_mpc() {
                 ..MpcConfig::default()
             };
             let t0 = std::time::Instant::now();
-            let ev = evaluate_mpc(env, &EnvConfig::default(), 10, 0, &cfg).unwrap();
+            let ev = evaluate_mpc(env.parse().unwrap(), &EnvConfig::default(), 10, 0, &cfg).unwrap();
             let term = ev.episodes.iter().filter(|e| e.terminated).count();
             eprintln!(
                 "{env} horizon {h} iterations {it}: TAR {:.3} ± {:.3}  fluctuation {:.4} ± {:.4}  \

@@ -59,6 +59,23 @@ def expand_groups(text):
     return text
 
 
+def inline_mods(text):
+    """Byte ranges of the bodies of inline `mod name { .. }` blocks."""
+    out = []
+    for m in re.finditer(r"\bmod\s+[A-Za-z_]\w*\s*\{", text):
+        depth, i = 0, m.end() - 1
+        while i < len(text):
+            if text[i] == "{":
+                depth += 1
+            elif text[i] == "}":
+                depth -= 1
+                if depth == 0:
+                    break
+            i += 1
+        out.append((m.end(), i))
+    return out
+
+
 def main():
     args = [a for a in sys.argv[1:] if not a.startswith("--")]
     show = "--graph" in sys.argv
@@ -86,12 +103,18 @@ def main():
             continue
         text = expand_groups(strip(open(path, encoding="utf-8").read()))
         children = {m[-1] for m in mods if len(m) == len(mod) + 1 and m[: len(mod)] == mod}
+        inline = inline_mods(text)
         for m in re.finditer(r"(?<![\w:])((?:%s::)+%s)" % (ident, ident), text):
             segs = m.group(1).split("::")
             if segs[0] == "crate":
                 target = resolve(segs[1:])
             elif segs[0] == "super":
                 base = list(mod)
+                # Inside an inline `mod tests { .. }` the first `super` is the file itself.
+                depth = sum(1 for a, b in inline if a < m.start() < b)
+                while segs and segs[0] == "super" and depth > 0:
+                    depth -= 1
+                    segs = segs[1:]
                 while segs and segs[0] == "super":
                     base = base[:-1]
                     segs = segs[1:]

@@ -16,11 +16,10 @@ use rand_chacha::ChaCha12Rng;
 use rayon::prelude::*;
 use serde_json::{Value, json};
 
-use super::trainer::{SEED_ENV, SEED_TRAIN_NOISE};
-use crate::envs::{Env, NoisyEnv};
+use crate::params::{SEED_ENV, SEED_TRAIN_NOISE};
+use crate::envs::{Env, EnvConfig, EnvKind, NoiseSpec, NoisyEnv};
 use crate::nets::Actor;
 use crate::params::{rng_from_json, rng_to_json, sub_seed};
-use crate::scenario::Scenario;
 use crate::{Error, Result};
 
 /// One environment and everything that continues its episode.
@@ -76,17 +75,14 @@ fn env_seed(seed: u64, purpose: u64, i: usize) -> u64 {
 }
 
 impl Envs {
-    pub fn new(sc: &Scenario) -> Result<Self> {
-        let n = sc.num_envs.max(1);
+    /// `n` environments of `env` under `noise`, their streams derived from the run's `seed`.
+    pub fn new(env: EnvKind, cfg: &EnvConfig, noise: &NoiseSpec, seed: u64, n: usize) -> Result<Self> {
+        let n = n.max(1);
         let mut slots = Vec::with_capacity(n);
-        let inners = crate::envs::make_envs(&sc.env, &sc.env_config, n)?;
+        let inners = crate::envs::make_envs(env, cfg, n)?;
         for (i, inner) in inners.into_iter().enumerate() {
-            let mut env = NoisyEnv::new(
-                inner,
-                sc.noise.clone(),
-                env_seed(sc.seed, SEED_TRAIN_NOISE, i),
-            );
-            let mut reset_rng = ChaCha12Rng::seed_from_u64(env_seed(sc.seed, SEED_ENV, i));
+            let mut env = NoisyEnv::new(inner, noise.clone(), env_seed(seed, SEED_TRAIN_NOISE, i));
+            let mut reset_rng = ChaCha12Rng::seed_from_u64(env_seed(seed, SEED_ENV, i));
             let obs = env.reset(&mut reset_rng);
             slots.push(Slot {
                 env,

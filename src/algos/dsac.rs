@@ -49,7 +49,7 @@ use super::replay::Batch;
 use super::{hard_copy, soft_update};
 use crate::Result;
 use crate::nets::layers::{Activation, softplus};
-use crate::nets::{Actor, Head, NetsConfig, build_actor};
+use crate::nets::{Actor, Head, NetKind, NetsConfig, build_actor};
 use crate::optim::Adam;
 use crate::params::{seeded_var_builder, vars_with_prefix};
 
@@ -307,7 +307,7 @@ pub struct Dsac {
 impl Dsac {
     pub fn new(
         cfg: &DsacConfig,
-        net: &str,
+        net: NetKind,
         nets: &NetsConfig,
         obs_dim: usize,
         act_dim: usize,

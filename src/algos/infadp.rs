@@ -25,7 +25,7 @@ use super::{hard_copy, soft_update};
 use crate::Result;
 use crate::envs::{Model, NoiseSpec};
 use crate::nets::layers::{Activation, Trunk, linear};
-use crate::nets::{Actor, Head, NetsConfig, build_actor};
+use crate::nets::{Actor, Head, NetKind, NetsConfig, build_actor};
 use crate::optim::Adam;
 use crate::params::{seeded_var_builder, vars_with_prefix};
 
@@ -234,7 +234,7 @@ impl Infadp {
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         cfg: &InfadpConfig,
-        net: &str,
+        net: NetKind,
         nets: &NetsConfig,
         obs_dim: usize,
         act_dim: usize,
@@ -478,10 +478,10 @@ mod tests {
         nets.smode.lambda1 = lambda;
         nets.smode.lambda2 = lambda;
         let model = Box::new(LqrModel::new(LqrConfig::default()));
-        Infadp::new(&cfg, "smode", &nets, 2, 1, model, &NoiseSpec::default(), 7, 8).expect("agent")
+        Infadp::new(&cfg, crate::nets::NetKind::Smode, &nets, 2, 1, model, &NoiseSpec::default(), 7, 8).expect("agent")
     }
 
-    fn lqr_agent(cfg: &InfadpConfig, net: &str, nets: &NetsConfig, noise: &NoiseSpec) -> Infadp {
+    fn lqr_agent(cfg: &InfadpConfig, net: NetKind, nets: &NetsConfig, noise: &NoiseSpec) -> Infadp {
         let model = Box::new(LqrModel::new(LqrConfig::default()));
         Infadp::new(cfg, net, nets, 2, 1, model, noise, 7, 8).expect("agent")
     }
@@ -501,7 +501,7 @@ mod tests {
     fn lipsnet_k_network_gets_its_own_learning_rate() {
         let mut nets = NetsConfig::default();
         nets.lipsnet.k_lr = 1e-7;
-        let mut a = lqr_agent(&InfadpConfig::default(), "lipsnet", &nets, &NoiseSpec::default());
+        let mut a = lqr_agent(&InfadpConfig::default(), crate::nets::NetKind::LipsNet, &nets, &NoiseSpec::default());
         let rates = a.actor_opt.learning_rates();
         assert!(rates.contains(&("opt.actor_k.", 1e-7)), "{rates:?}");
         let (k0, main0) = (actor_vars(&a, "actor.k_net."), actor_vars(&a, "actor.f_net."));
@@ -533,7 +533,7 @@ mod tests {
         let nets = NetsConfig::default();
         let b = batch();
         let g = |cfg: &InfadpConfig, noise: &NoiseSpec| {
-            let mut a = lqr_agent(cfg, "mlp", &nets, noise);
+            let mut a = lqr_agent(cfg, crate::nets::NetKind::Mlp, &nets, noise);
             let (g1, _) = a.rollout(&b.state, &b.obs).unwrap();
             let (g2, _) = a.rollout(&b.state, &b.obs).unwrap();
             (g1.to_vec1::<f32>().unwrap(), g2.to_vec1::<f32>().unwrap())

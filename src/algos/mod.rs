@@ -1,42 +1,22 @@
 //! Training algorithms and the loops they share (collect → update → evaluate → checkpoint).
 //!
 //! * [`infadp`]: model-based (LQR, vehicle), [`dsac`] (DSAC-T), [`sac`], [`td3`]: model-free.
-//! * [`trainer`]: the one loop that trains them all (collect, update, evaluate, checkpoint,
-//!   resume), over the environments of [`collect`]; [`offpolicy`]: the building blocks the
-//!   algorithms share and the [`offpolicy::OffPolicyAgent`] interface the loop drives.
+//! * [`offpolicy`]: the building blocks the algorithms share and the
+//!   [`offpolicy::OffPolicyAgent`] interface that [`crate::trainer`]'s loop drives, over the
+//!   environments of [`collect`] and the buffer of [`replay`].
 
 pub mod collect;
 pub mod dsac;
 pub mod infadp;
+pub mod kind;
 pub mod offpolicy;
 pub mod replay;
 pub mod sac;
 pub mod td3;
-pub mod trainer;
+
+pub use kind::AlgoKind;
 
 use candle_nn::VarMap;
-
-use crate::{Error, Result};
-
-pub const ALGO_NAMES: &[&str] = &["infadp", "dsac", "sac", "td3"];
-
-pub fn canonical_algo(name: &str) -> Result<&'static str> {
-    let lower = name.to_ascii_lowercase();
-    // DSAC-T is what `dsac` trains (DSAC with three refinements); accept its spelled-out names.
-    let lower = match lower.as_str() {
-        "dsac-t" | "dsact" | "dsac_t" => "dsac".to_string(),
-        _ => lower,
-    };
-    ALGO_NAMES
-        .iter()
-        .copied()
-        .find(|n| *n == lower)
-        .ok_or_else(|| Error::UnknownName {
-            kind: "algo",
-            name: name.to_string(),
-            valid: ALGO_NAMES.join(", "),
-        })
-}
 
 /// target ← source for every `src*` variable.
 pub fn hard_copy(vars: &VarMap, src: &str, dst: &str) -> candle_core::Result<()> {

@@ -28,16 +28,12 @@ use rand_distr::{Distribution, Normal, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use super::replay::{Batch, History};
-use super::trainer::SEED_WEIGHTS;
 use crate::nets::layers::{Activation, is_buffer};
-use crate::nets::{Actor, Head, NetsConfig};
+use crate::nets::{Actor, Head, NetKind, NetsConfig};
 use crate::optim::Adam;
-use crate::params::{sub_seed, vars_with_prefix};
-use crate::scenario::Scenario;
+use crate::params::vars_with_prefix;
 use crate::{Error, Result};
 
-/// Seed purpose of the noise drawn inside updates (policy samples, target samples, smoothing).
-pub const SEED_UPDATE_NOISE: u64 = 8;
 
 // ---------------------------------------------------------------------------------------------
 // Shared building blocks
@@ -155,28 +151,32 @@ pub fn normal_tensor(rng: &mut ChaCha12Rng, shape: &[usize]) -> candle_core::Res
     Tensor::from_vec(v, shape, &Device::Cpu)
 }
 
-/// The actor's optimisers: one Adam over `actor.*` (buffers excluded) and, for LipsNet, a second
-/// one over `actor.k_net.*` at `nets.lipsnet.k_lr` (GOPS `lips_learning_rate`).
+/// The actor's optimisers: one Adam over `actor.*` (buffers excluded) at the algorithm's actor
+/// rate, and one per group of [`NetsConfig::param_groups`] at that group's rate (LipsNet's
+/// K network at `nets.lipsnet.k_lr`, GOPS `lips_learning_rate`). Every algorithm builds its
+/// actor optimiser here, so a net's groups cannot be honoured by one algorithm and not another.
 pub struct ActorOptim {
     /// (checkpoint prefix, base learning rate, optimiser) per group.
     groups: Vec<(&'static str, f64, Adam)>,
 }
 
 impl ActorOptim {
-    pub fn new(vars: &VarMap, net: &str, nets: &NetsConfig, lr: f64) -> Result<Self> {
-        let params: Vec<_> = vars_with_prefix(vars, "actor.")
+    pub fn new(vars: &VarMap, net: NetKind, nets: &NetsConfig, lr: f64) -> Result<Self> {
+        let mut main: Vec<_> = vars_with_prefix(vars, "actor.")
             .into_iter()
             .filter(|(n, _)| !is_buffer(n))
             .collect();
-        let lipsnet = crate::nets::canonical_net(net)? == "lipsnet";
-        let (k, main): (Vec<_>, Vec<_>) = params
-            .into_iter()
-            .partition(|(n, _)| lipsnet && n.starts_with("actor.k_net."));
-        let mut groups = vec![("opt.actor.", lr, Adam::new(main, lr)?)];
-        if !k.is_empty() {
-            let k_lr = nets.lipsnet.k_lr;
-            groups.push(("opt.actor_k.", k_lr, Adam::new(k, k_lr)?));
+        let mut groups = Vec::new();
+        for g in nets.param_groups(net) {
+            let prefix = format!("actor.{}", g.prefix);
+            let (mine, rest): (Vec<_>, Vec<_>) =
+                main.into_iter().partition(|(n, _)| n.starts_with(&prefix));
+            main = rest;
+            if !mine.is_empty() {
+                groups.push((g.checkpoint, g.lr, Adam::new(mine, g.lr)?));
+            }
         }
+        groups.insert(0, ("opt.actor.", lr, Adam::new(main, lr)?));
         Ok(ActorOptim { groups })
     }
 
@@ -487,55 +487,3 @@ pub(crate) fn check_loop(algo: &str, l: &LoopConfig) -> std::result::Result<(), 
     Ok(())
 }
 
-// ---------------------------------------------------------------------------------------------
-// The loop
-// ---------------------------------------------------------------------------------------------
-
-/// Build the scenario's off-policy agent for a task of these sizes.
-pub fn make_agent(
-    sc: &Scenario,
-    algo: &str,
-    obs_dim: usize,
-    act_dim: usize,
-) -> Result<(Box<dyn OffPolicyAgent>, LoopConfig)> {
-    let seed = sub_seed(sc.seed, SEED_WEIGHTS);
-    let noise_seed = sub_seed(sc.seed, SEED_UPDATE_NOISE);
-    Ok(match algo {
-        "infadp" => {
-            let model = crate::envs::make_model(&sc.env, &sc.env_config)?.ok_or_else(|| {
-                Error::config(format!(
-                    "infadp needs a differentiable model; {} has none (use another --algo)",
-                    sc.env
-                ))
-            })?;
-            let a = super::infadp::Infadp::new(
-                &sc.infadp, &sc.net, &sc.nets, obs_dim, act_dim, model, &sc.noise, seed,
-                noise_seed,
-            )?;
-            (Box::new(a), sc.infadp.loop_config())
-        }
-        "dsac" => {
-            let a = super::dsac::Dsac::new(
-                &sc.dsac, &sc.net, &sc.nets, obs_dim, act_dim, seed, noise_seed,
-            )?;
-            (Box::new(a), sc.dsac.loop_config())
-        }
-        "sac" => {
-            let a = super::sac::Sac::new(
-                &sc.sac, &sc.net, &sc.nets, obs_dim, act_dim, seed, noise_seed,
-            )?;
-            (Box::new(a), sc.sac.loop_config())
-        }
-        "td3" => {
-            let a = super::td3::Td3::new(
-                &sc.td3, &sc.net, &sc.nets, obs_dim, act_dim, seed, noise_seed,
-            )?;
-            (Box::new(a), sc.td3.loop_config())
-        }
-        other => {
-            return Err(Error::config(format!(
-                "{other} is not a replay-buffer algorithm"
-            )));
-        }
-    })
-}

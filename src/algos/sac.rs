@@ -29,7 +29,7 @@ use super::replay::Batch;
 use super::{hard_copy, soft_update};
 use crate::Result;
 use crate::nets::layers::Activation;
-use crate::nets::{Actor, Head, NetsConfig, build_actor};
+use crate::nets::{Actor, Head, NetKind, NetsConfig, build_actor};
 use crate::optim::Adam;
 use crate::params::{seeded_var_builder, vars_with_prefix};
 
@@ -170,7 +170,7 @@ pub struct Sac {
 impl Sac {
     pub fn new(
         cfg: &SacConfig,
-        net: &str,
+        net: NetKind,
         nets: &NetsConfig,
         obs_dim: usize,
         act_dim: usize,

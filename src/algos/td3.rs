@@ -33,7 +33,7 @@ use super::sac::twin_mse;
 use super::{hard_copy, soft_update};
 use crate::Result;
 use crate::nets::layers::Activation;
-use crate::nets::{Actor, Head, NetsConfig, build_actor};
+use crate::nets::{Actor, Head, NetKind, NetsConfig, build_actor};
 use crate::optim::Adam;
 use crate::params::{seeded_var_builder, vars_with_prefix};
 
@@ -171,7 +171,7 @@ pub struct Td3 {
 impl Td3 {
     pub fn new(
         cfg: &Td3Config,
-        net: &str,
+        net: NetKind,
         nets: &NetsConfig,
         obs_dim: usize,
         act_dim: usize,

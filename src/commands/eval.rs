@@ -2,8 +2,10 @@ use anyhow::{Context, Result};
 use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
 
-use smode::checkpoint::load_run_with;
-use smode::envs::{LevelArg, NoiseKind, NoiseSpec, NoisyEnv};
+use smode::trained::load_run_with;
+use smode::envs::{EnvKind, LevelArg, NoiseSpec, NoisyEnv};
+use smode::kind::Kind;
+use smode::nets::NetKind;
 use smode::metrics::{evaluate, evaluate_filter};
 use smode::params::sub_seed;
 use smode::rundir::{newest_run, write_atomic};
@@ -26,8 +28,9 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
     };
     // The actors with an ODE state read this flag; the others have nothing to zero.
     let overrides: Vec<(String, String)> = if a.stateless {
-        ["smode", "ltc"]
+        NetKind::all()
             .iter()
+            .filter(|n| n.has_ode_state())
             .map(|n| (format!("nets.{n}.reset_state_every_step"), "true".into()))
             .collect()
     } else {
@@ -49,20 +52,11 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
             run.scenario.net
         );
     }
-    let mut noise = run.scenario.noise.clone();
-    if let Some(k) = &a.noise_kind {
-        noise.kind = match k.as_str() {
-            "gaussian" => NoiseKind::Gaussian,
-            "uniform" => NoiseKind::Uniform,
-            other => anyhow::bail!("unknown noise kind '{other}'; valid: gaussian, uniform"),
-        };
-    }
-    if let Some(l) = &a.noise {
-        noise
-            .set_level(l, &run.scenario.env)
-            .map_err(anyhow::Error::msg)?;
-    }
-    noise.validate().map_err(anyhow::Error::msg)?;
+    let noise = run
+        .scenario
+        .noise
+        .with_overrides(a.noise_kind, a.noise.as_deref(), run.scenario.env)
+        .map_err(anyhow::Error::msg)?;
     // After every check that can fail, so a failure stays one line.
     if newest {
         eprintln!(
@@ -73,10 +67,10 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
     }
     let seed = cli.seed.unwrap_or(run.scenario.seed);
     let sc = &run.scenario;
-    let inner = smode::envs::make_env(&sc.env, &sc.env_config)?;
-    let noise_seed = sub_seed(seed, smode::algos::trainer::SEED_EVAL_NOISE);
+    let inner = smode::envs::make_env(sc.env, &sc.env_config)?;
+    let noise_seed = sub_seed(seed, smode::params::SEED_EVAL_NOISE);
     let mut env = NoisyEnv::new(inner, NoiseSpec { ..noise.clone() }, noise_seed);
-    let mut rng = ChaCha12Rng::seed_from_u64(sub_seed(seed, smode::algos::trainer::SEED_EVAL_ENV));
+    let mut rng = ChaCha12Rng::seed_from_u64(sub_seed(seed, smode::params::SEED_EVAL_ENV));
     // Recurrent actors evaluated with their state carried also get the filter diagnostics.
     let (ev, filter) = if a.stateless {
         (evaluate(run.actor.as_ref(), &mut env, a.episodes, &mut rng)?, None)
@@ -102,8 +96,8 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
     })?;
     let text = smode::metrics::eval_csv_with(&noise, &ev, filter.as_ref())?;
     write_atomic(&out_dir.join("eval.csv"), text.as_bytes())?;
-    let optimal = (sc.env == "lqr")
-        .then(|| smode::envs::lqr::LqrConfig::from_env_config(&sc.env_config))
+    let optimal = (sc.env == EnvKind::Lqr)
+        .then(|| sc.env_config.lqr())
         .transpose()?;
     let text = smode::metrics::episodes_csv(&ev, |x0| {
         optimal
@@ -140,10 +134,9 @@ fn controller(cli: &Cli, a: &EvalArgs, name: &str) -> Result<()> {
     if name != "mpc" {
         anyhow::bail!("unknown controller '{name}'; valid: mpc");
     }
-    let Some(env) = &a.env else {
+    let Some(env) = a.env else {
         anyhow::bail!("--controller mpc needs --env <task>, e.g. --env vehicle-dlc");
     };
-    let env = smode::envs::canonical_env(env)?;
     if a.noise
         .as_deref()
         .is_some_and(|n| LevelArg::parse(n) != Ok(LevelArg::Value(0.0)))

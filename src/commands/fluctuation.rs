@@ -1,7 +1,6 @@
 use anyhow::{Context, Result, bail};
 
-use smode::checkpoint::load_run;
-use smode::envs::NoiseKind;
+use smode::trained::load_run;
 use smode::fluctuation::{episodes_csv, trace, trace_controller, trace_csv};
 use smode::metrics::mean_std;
 use smode::plot::{Panel, Series, save_png};
@@ -49,7 +48,7 @@ pub fn run(cli: &Cli, a: &FluctuationArgs) -> Result<()> {
     let first = &runs[0].scenario;
     // The MPC needs the task's model: check before anything is written.
     let mpc_model = if a.mpc {
-        let model = smode::envs::make_model(&first.env, &first.env_config)?;
+        let model = smode::envs::make_model(first.env, &first.env_config)?;
         let Some(model) = model else {
             bail!(
                 "--mpc: {} has no differentiable model for the MPC baseline; drop --mpc (it applies to vehicle-dlc, vehicle-sine and lqr)",
@@ -63,7 +62,7 @@ pub fn run(cli: &Cli, a: &FluctuationArgs) -> Result<()> {
     } else {
         None
     };
-    let probe = smode::envs::make_env(&first.env, &first.env_config)?;
+    let probe = smode::envs::make_env(first.env, &first.env_config)?;
     let state_index = a.state_index.unwrap_or(probe.plot_state_index());
     let (state_label, action_label) = (probe.state_label(state_index), probe.action_label(0));
     let mut action_series = Vec::new();
@@ -71,19 +70,11 @@ pub fn run(cli: &Cli, a: &FluctuationArgs) -> Result<()> {
     let mut figure_default = None;
     for run in &runs {
         let sc = &run.scenario;
-        let mut noise = sc.noise.clone();
-        if let Some(k) = &a.noise_kind {
-            noise.kind = match k.as_str() {
-                "gaussian" => NoiseKind::Gaussian,
-                "uniform" => NoiseKind::Uniform,
-                other => bail!("unknown noise kind '{other}'; valid: gaussian, uniform"),
-            };
-        }
-        if let Some(l) = &a.noise {
-            noise.set_level(l, &sc.env).map_err(anyhow::Error::msg)?;
-        }
-        noise.validate().map_err(anyhow::Error::msg)?;
-        let env = smode::envs::make_env(&sc.env, &sc.env_config)?;
+        let noise = sc
+            .noise
+            .with_overrides(a.noise_kind, a.noise.as_deref(), sc.env)
+            .map_err(anyhow::Error::msg)?;
+        let env = smode::envs::make_env(sc.env, &sc.env_config)?;
         let state_dim = env.state_dim();
         if state_index >= state_dim {
             bail!(
@@ -153,7 +144,7 @@ pub fn run(cli: &Cli, a: &FluctuationArgs) -> Result<()> {
     if let Some(model) = &mpc_model {
         let cfg = smode::control::mpc::MpcConfig::default();
         let mut mpc = smode::control::mpc::Mpc::new(model.as_ref(), cfg)?;
-        let env = smode::envs::make_env(&first.env, &first.env_config)?;
+        let env = smode::envs::make_env(first.env, &first.env_config)?;
         let seed = cli.seed.unwrap_or(first.seed);
         let tr = trace_controller(&mut mpc, env, a.episodes, seed, a.cutoff)?;
         let dir = runs[0].dir.join("fluctuation").join("mpc");

@@ -2,7 +2,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 
-use smode::algos::trainer::{self, TrainOptions};
+use smode::trainer::{self, TrainOptions};
 use smode::rundir::{
     CHECKPOINT_DIR, CONFIG_FILE, create_run_dir, now_secs, utc_stamp, write_atomic,
 };
@@ -23,9 +23,9 @@ pub fn run(cli: &Cli, a: &TrainArgs) -> Result<()> {
             overrides.push((k.to_string(), v));
         }
     };
-    flag("env", a.env.clone());
-    flag("net", a.net.clone());
-    flag("algo", a.algo.clone());
+    flag("env", a.env.map(|k| k.to_string()));
+    flag("net", a.net.map(|k| k.to_string()));
+    flag("algo", a.algo.map(|k| k.to_string()));
     flag("steps", a.steps.map(|s| s.to_string()));
     // Quoted: the scenario resolves a level name against the final task and checks numbers there.
     flag(
@@ -34,20 +34,14 @@ pub fn run(cli: &Cli, a: &TrainArgs) -> Result<()> {
             .as_ref()
             .map(|v| format!("'{}'", v.replace('\'', "''"))),
     );
-    flag("noise.kind", a.noise_kind.clone());
+    flag("noise.kind", a.noise_kind.map(|k| k.to_string()));
     flag("seed", cli.seed.map(|s| s.to_string()));
     flag("num_envs", a.num_envs.map(|n| n.to_string()));
-    // Flag values are strings for the YAML parser; quote names so `--env 1` stays a string.
-    for (k, v) in overrides.iter_mut() {
-        if matches!(k.as_str(), "env" | "net" | "algo" | "noise.kind") {
-            *v = format!("'{}'", v.replace('\'', "''"));
-        }
-    }
     if let Some(dir) = &a.resume {
         return resume(cli, a, dir, &overrides);
     }
     let sc = Scenario::load(a.scenario.as_deref(), &overrides)?;
-    let algo = smode::algos::canonical_algo(sc.algo_name())?;
+    let algo = sc.algo();
 
     let base = match &a.name {
         Some(n) => {
@@ -100,7 +94,7 @@ fn resume(cli: &Cli, a: &TrainArgs, dir: &Path, overrides: &[(String, String)]) 
     }
     let original = Scenario::load_saved(&cfg, &[])?;
     let wanted = Scenario::load_saved(&cfg, overrides)?;
-    if let Some((key, was, now)) = first_difference(&original, &wanted) {
+    if let Some((key, was, now)) = original.first_difference(&wanted) {
         bail!(
             "--resume: {key} would change from {was} to {now}; only --steps may change when resuming"
         );
@@ -135,52 +129,10 @@ fn resume(cli: &Cli, a: &TrainArgs, dir: &Path, overrides: &[(String, String)]) 
     run_training(cli, a, &wanted, dir, true)
 }
 
-/// The first setting (as a dotted key) in which two scenarios differ, other than `steps`.
-fn first_difference(a: &Scenario, b: &Scenario) -> Option<(String, String, String)> {
-    fn flatten(prefix: &str, v: &serde_yaml_ng::Value, out: &mut Vec<(String, String)>) {
-        match v {
-            serde_yaml_ng::Value::Mapping(m) => {
-                for (k, v) in m {
-                    let k = k.as_str().unwrap_or_default();
-                    let key = if prefix.is_empty() {
-                        k.to_string()
-                    } else {
-                        format!("{prefix}.{k}")
-                    };
-                    flatten(&key, v, out);
-                }
-            }
-            other => out.push((
-                prefix.to_string(),
-                serde_yaml_ng::to_string(other)
-                    .unwrap_or_default()
-                    .trim()
-                    .to_string(),
-            )),
-        }
-    }
-    let parse = |s: &Scenario| {
-        let mut out = Vec::new();
-        let v: serde_yaml_ng::Value = serde_yaml_ng::from_str(&s.to_yaml()).unwrap_or_default();
-        flatten("", &v, &mut out);
-        out
-    };
-    let (fa, fb) = (parse(a), parse(b));
-    for ((ka, va), (kb, vb)) in fa.iter().zip(&fb) {
-        if ka != kb {
-            return Some((ka.clone(), va.clone(), format!("(missing; {kb} = {vb})")));
-        }
-        if ka != "steps" && va != vb {
-            return Some((ka.clone(), va.clone(), vb.clone()));
-        }
-    }
-    None
-}
-
 fn run_training(cli: &Cli, a: &TrainArgs, sc: &Scenario, dir: &Path, resume: bool) -> Result<()> {
     // First Ctrl-C / SIGTERM: finish the step, checkpoint, exit 130. A second one quits at once
     // (every file is written atomically, so that loses only the steps since the checkpoint).
-    let stop = super::stop_on_signal(cli.quiet, "stopping after this step to write a checkpoint")?;
+    let stop = super::signal::stop_on_signal(cli.quiet, "stopping after this step to write a checkpoint")?;
     let opts = TrainOptions {
         quiet: cli.quiet,
         resume,

@@ -36,7 +36,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::envs::{Env, Model};
 use crate::metrics::Evaluation;
-use crate::scenario::EnvConfig;
+use crate::envs::{EnvConfig, EnvKind};
 use crate::{Error, Result};
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -338,7 +338,7 @@ pub fn evaluate_controller(
 /// from the same stream as `smode eval` with this seed (`sub_seed(seed, SEED_EVAL_ENV)`), so a
 /// policy and MPC evaluated with one seed start from the same states.
 pub fn evaluate_mpc(
-    env_name: &str,
+    env_name: EnvKind,
     env_cfg: &EnvConfig,
     episodes: usize,
     seed: u64,
@@ -353,7 +353,7 @@ pub fn evaluate_mpc(
     let mut mpc = Mpc::new(model.as_ref(), cfg.clone())?;
     let mut rng = ChaCha12Rng::seed_from_u64(crate::params::sub_seed(
         seed,
-        crate::algos::trainer::SEED_EVAL_ENV,
+        crate::params::SEED_EVAL_ENV,
     ));
     evaluate_controller(env.as_mut(), &mut mpc, episodes, &mut rng)
 }

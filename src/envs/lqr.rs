@@ -9,8 +9,7 @@ use candle_core::Tensor;
 use rand_chacha::ChaCha12Rng;
 use rand_distr::{Distribution, Uniform};
 
-use super::{Env, Model, ModelStep, Step};
-use crate::scenario::EnvConfig;
+use super::env::{Env, Model, ModelStep, Step, bad_snapshot};
 use crate::{Error, Result};
 
 /// Default observation-noise levels `[level1, level2]` (`--noise level1|level2`). The paper's
@@ -52,15 +51,16 @@ impl Default for LqrConfig {
 }
 
 impl LqrConfig {
-    pub fn from_env_config(cfg: &EnvConfig) -> Result<Self> {
-        if cfg.init_low.len() != 2 || cfg.init_high.len() != 2 {
+    /// GOPS' s2a1 settings with the initial state drawn uniformly from `[low, high]`.
+    pub fn with_init_box(low: &[f64], high: &[f64]) -> Result<Self> {
+        if low.len() != 2 || high.len() != 2 {
             return Err(Error::config(
                 "env_config.init_low/init_high must have 2 entries (p, v) for lqr",
             ));
         }
         Ok(LqrConfig {
-            init_low: [cfg.init_low[0], cfg.init_low[1]],
-            init_high: [cfg.init_high[0], cfg.init_high[1]],
+            init_low: [low[0], low[1]],
+            init_high: [high[0], high[1]],
             ..Default::default()
         })
     }
@@ -174,7 +174,7 @@ impl Env for Lqr {
     }
     fn restore(&mut self, snap: &[f64]) -> Result<()> {
         if snap.len() != 3 {
-            return Err(super::bad_snapshot("lqr", 3, snap.len()));
+            return Err(bad_snapshot("lqr", 3, snap.len()));
         }
         self.x = [snap[0], snap[1]];
         self.t = snap[2] as usize;

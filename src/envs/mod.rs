@@ -1,188 +1,117 @@
 //! Environments. Agents always act in [-1, 1]^act_dim; each task maps that to its own bounds.
+//! This module composes the tasks: [`EnvKind`] names them, [`EnvConfig`] is the scenario's
+//! `env_config:` section, and [`make_env`] / [`make_model`] build them. The tasks import only
+//! [`env`] (the traits), never this module.
 
+pub mod env;
+pub mod kind;
 pub mod lqr;
 pub mod mujoco;
 pub mod noise;
 pub mod vehicle;
 
-use candle_core::Tensor;
-use rand_chacha::ChaCha12Rng;
+use serde::{Deserialize, Serialize};
 
-use crate::{Error, Result};
+use crate::Result;
 
+pub use env::{Env, Model, ModelStep, Step};
+pub use kind::EnvKind;
 pub use noise::{LEVEL_NAMES, LevelArg, NoiseKind, NoiseSpec, NoisyEnv};
 
-/// One transition as the agent sees it.
-#[derive(Debug, Clone)]
-pub struct Step {
-    pub obs: Vec<f64>,
-    pub reward: f64,
-    pub terminated: bool,
-    pub truncated: bool,
-    /// The step ended in a physics fault (MuJoCo: NaN/inf state or a solver warning); the
-    /// episode is `terminated` there and training counts it (`physics_faults` in progress.csv).
-    pub fault: bool,
+/// Task options (the scenario's `env_config:`). Fields a task does not use are rejected by the
+/// scenario's validation, so a setting never silently does nothing.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvConfig {
+    /// LQR: lower corner of the uniform initial-state box.
+    pub init_low: Vec<f64>,
+    /// LQR: upper corner of the uniform initial-state box.
+    pub init_high: Vec<f64>,
+    /// vehicle-dlc / vehicle-sine: overrides of the vehicle task's settings
+    /// ([`vehicle::VehicleConfig`]; unset fields keep their defaults). Other tasks ignore it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vehicle: Option<vehicle::VehicleConfig>,
 }
 
-/// A task. `true_state` is the full simulator state (never noisy); model-based algorithms
-/// store it beside the observation.
-pub trait Env: Send {
-    fn name(&self) -> &str;
-    fn obs_dim(&self) -> usize;
-    fn act_dim(&self) -> usize;
-    fn state_dim(&self) -> usize;
-    fn max_steps(&self) -> usize;
-    fn reset(&mut self, rng: &mut ChaCha12Rng) -> Vec<f64>;
-    /// `action` is in [-1, 1]; values outside are clipped by the task.
-    fn step(&mut self, action: &[f64]) -> Result<Step>;
-    fn true_state(&self) -> Vec<f64>;
-    /// Everything the next `step` depends on (simulator state, episode clock), so a run
-    /// interrupted mid-episode continues exactly where it stopped.
-    fn snapshot(&self) -> Vec<f64>;
-    /// Put back what [`Env::snapshot`] returned (a snapshot of the same task).
-    fn restore(&mut self, snap: &[f64]) -> Result<()>;
-    /// Name and unit of true-state component `i`, for figure axes.
-    fn state_label(&self, i: usize) -> String {
-        format!("state[{i}]")
-    }
-    /// The true-state component figures show beside the actions by default.
-    fn plot_state_index(&self) -> usize {
-        0
-    }
-    /// Name of normalised action component `i`, for figure axes.
-    fn action_label(&self, i: usize) -> String {
-        format!("action[{i}]")
+impl Default for EnvConfig {
+    fn default() -> Self {
+        // GOPS s2a1 train_space: mean 0 ± 1·std with std 1.
+        EnvConfig {
+            init_low: vec![-1.0, -1.0],
+            init_high: vec![1.0, 1.0],
+            vehicle: None,
+        }
     }
 }
 
-/// The error for a snapshot of the wrong length.
-pub(crate) fn bad_snapshot(env: &str, want: usize, got: usize) -> Error {
-    Error::config(format!(
-        "resume state: the {env} snapshot has {got} values, expected {want}; the checkpoint was made by another task"
-    ))
+impl EnvConfig {
+    /// The LQR task's settings: the initial-state box from here, the rest GOPS' s2a1.
+    pub fn lqr(&self) -> Result<lqr::LqrConfig> {
+        lqr::LqrConfig::with_init_box(&self.init_low, &self.init_high)
+    }
+
+    /// The vehicle task's settings along `path`, with this section's overrides.
+    pub fn vehicle(&self, path: vehicle::RefPath) -> Result<vehicle::VehicleConfig> {
+        vehicle::VehicleConfig::with_path(path, self.vehicle.clone().unwrap_or_default())
+    }
+
+    /// A setting `env` does not read, as the error line that says so.
+    pub fn check_used_by(&self, env: EnvKind) -> std::result::Result<(), String> {
+        let d = EnvConfig::default();
+        if env != EnvKind::Lqr && (self.init_low != d.init_low || self.init_high != d.init_high) {
+            return Err(format!(
+                "env_config.init_low/init_high are LQR's initial-state box and {env} does not use \
+                 them; remove them"
+            ));
+        }
+        if !env.is_vehicle() && self.vehicle.is_some() {
+            return Err(format!(
+                "env_config.vehicle holds the vehicle tasks' settings and {env} does not use \
+                 them; remove it"
+            ));
+        }
+        if self.init_low.len() != self.init_high.len()
+            || self
+                .init_low
+                .iter()
+                .zip(&self.init_high)
+                // The box is sampled uniformly: its width must be finite too.
+                .any(|(l, h)| !(l <= h) || !(h - l).is_finite())
+        {
+            return Err(
+                "env_config.init_low and init_high must be finite, of equal length, low <= high, with a finite width"
+                    .into(),
+            );
+        }
+        Ok(())
+    }
 }
 
-/// Output of one batched model step.
-pub struct ModelStep {
-    pub state: Tensor,
-    /// [B]
-    pub reward: Tensor,
-    /// [B], 1.0 where the step ended the episode.
-    pub done: Tensor,
-}
-
-/// A differentiable, batched model of a task, on candle tensors (INFADP, MPC).
-pub trait Model: Send + Sync {
-    fn state_dim(&self) -> usize;
-    fn act_dim(&self) -> usize;
-    /// State [B, state_dim] and normalised action [B, act_dim] -> next state, reward, done.
-    fn step(&self, state: &Tensor, action: &Tensor) -> candle_core::Result<ModelStep>;
-    /// Noise-free observation of a batch of states.
-    fn observe(&self, state: &Tensor) -> candle_core::Result<Tensor>;
-}
-
-/// Names accepted by `--env`.
-/// MuJoCo tasks (Gymnasium v5) also accept their Gymnasium ids, e.g. "Walker2d-v5".
-pub const ENV_NAMES: &[&str] = &[
-    "lqr",
-    "walker2d",
-    "hopper",
-    "humanoid",
-    "ant",
-    "reacher",
-    "pusher",
-    "inverted-double-pendulum",
-    "half-cheetah",
-    "inverted-pendulum",
-    "swimmer",
-    "vehicle-dlc",
-    "vehicle-sine",
-];
-
-pub fn canonical_env(name: &str) -> Result<&'static str> {
-    let lower = name.to_ascii_lowercase();
-    ENV_NAMES
-        .iter()
-        .copied()
-        .find(|n| *n == lower)
-        .or_else(|| {
-            mujoco::Task::from_name(&lower)
-                .map(|t| t.name())
-                .filter(|n| ENV_NAMES.contains(n))
-        })
-        .ok_or_else(|| Error::UnknownName {
-            kind: "env",
-            name: name.to_string(),
-            valid: ENV_NAMES.join(", "),
-        })
-}
-
-/// A task's two default observation-noise levels `[level1, level2]`, what `--noise level1` and
-/// `--noise level2` mean for it (derivations beside each constant; docs/envs.md has the table).
-pub fn noise_levels(env: &str) -> Result<[f64; 2]> {
-    Ok(match canonical_env(env)? {
-        "lqr" => lqr::NOISE_LEVELS,
-        "vehicle-dlc" | "vehicle-sine" => vehicle::NOISE_LEVELS,
-        other => mujoco::Task::from_name(other)
-            .expect("canonical_env returns only known names")
-            .noise_levels(),
+pub fn make_env(kind: EnvKind, cfg: &EnvConfig) -> Result<Box<dyn Env>> {
+    Ok(match kind {
+        EnvKind::Lqr => Box::new(lqr::Lqr::new(cfg.lqr()?)),
+        EnvKind::Vehicle(path) => Box::new(vehicle::Vehicle::new(cfg.vehicle(path)?)),
+        EnvKind::Mujoco(task) => Box::new(mujoco::MjEnv::new(task)?),
     })
-}
-
-/// Default algorithm for each task.
-pub fn default_algo(env: &str) -> &'static str {
-    match env {
-        "lqr" | "vehicle-dlc" | "vehicle-sine" => "infadp",
-        e if mujoco::Task::from_name(e).is_some() => "dsac",
-        _ => "infadp",
-    }
-}
-
-pub fn make_env(name: &str, cfg: &crate::scenario::EnvConfig) -> Result<Box<dyn Env>> {
-    match canonical_env(name)? {
-        "lqr" => Ok(Box::new(lqr::Lqr::new(lqr::LqrConfig::from_env_config(
-            cfg,
-        )?))),
-        "vehicle-dlc" => Ok(Box::new(vehicle::Vehicle::new(
-            vehicle::VehicleConfig::from_env_config(vehicle::RefPath::DoubleLaneChange, cfg)?,
-        ))),
-        "vehicle-sine" => Ok(Box::new(vehicle::Vehicle::new(
-            vehicle::VehicleConfig::from_env_config(vehicle::RefPath::Sine, cfg)?,
-        ))),
-        other => match mujoco::Task::from_name(other) {
-            Some(task) => Ok(Box::new(mujoco::MjEnv::new(task)?)),
-            None => unreachable!("canonical_env returns only known names"),
-        },
-    }
 }
 
 /// `n` environments of a task; MuJoCo tasks share one compiled model (read-only while
 /// stepping), each environment owning its simulator data.
-pub fn make_envs(
-    name: &str,
-    cfg: &crate::scenario::EnvConfig,
-    n: usize,
-) -> Result<Vec<Box<dyn Env>>> {
-    if let Some(task) = mujoco::Task::from_name(canonical_env(name)?) {
+pub fn make_envs(kind: EnvKind, cfg: &EnvConfig, n: usize) -> Result<Vec<Box<dyn Env>>> {
+    if let EnvKind::Mujoco(task) = kind {
         let model = mujoco::MjEnv::load_model(task)?;
         return (0..n)
             .map(|_| Ok(Box::new(mujoco::MjEnv::with_model(task, model.clone())?) as Box<dyn Env>))
             .collect();
     }
-    (0..n).map(|_| make_env(name, cfg)).collect()
+    (0..n).map(|_| make_env(kind, cfg)).collect()
 }
 
-pub fn make_model(name: &str, cfg: &crate::scenario::EnvConfig) -> Result<Option<Box<dyn Model>>> {
-    match canonical_env(name)? {
-        "lqr" => Ok(Some(Box::new(lqr::LqrModel::new(
-            lqr::LqrConfig::from_env_config(cfg)?,
-        )))),
-        "vehicle-dlc" => Ok(Some(Box::new(vehicle::VehicleModel::new(
-            vehicle::VehicleConfig::from_env_config(vehicle::RefPath::DoubleLaneChange, cfg)?,
-        )))),
-        "vehicle-sine" => Ok(Some(Box::new(vehicle::VehicleModel::new(
-            vehicle::VehicleConfig::from_env_config(vehicle::RefPath::Sine, cfg)?,
-        )))),
-        _ => Ok(None),
-    }
+/// The task's differentiable model, where it has one ([`EnvKind::has_model`]).
+pub fn make_model(kind: EnvKind, cfg: &EnvConfig) -> Result<Option<Box<dyn Model>>> {
+    Ok(match kind {
+        EnvKind::Lqr => Some(Box::new(lqr::LqrModel::new(cfg.lqr()?))),
+        EnvKind::Vehicle(path) => Some(Box::new(vehicle::VehicleModel::new(cfg.vehicle(path)?))),
+        EnvKind::Mujoco(_) => None,
+    })
 }

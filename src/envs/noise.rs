@@ -10,24 +10,33 @@ use rand_chacha::ChaCha12Rng;
 use rand_distr::{Distribution, Normal, Uniform};
 use serde::{Deserialize, Serialize};
 
-use super::{Env, Step};
+use super::env::{Env, Step};
+use super::kind::EnvKind;
 use crate::Result;
+use crate::kind::Kind;
 
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "lowercase")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum NoiseKind {
     Gaussian,
     Uniform,
 }
 
-impl NoiseKind {
-    pub fn as_str(&self) -> &'static str {
+impl Kind for NoiseKind {
+    const WHAT: &'static str = "noise kind";
+
+    fn all() -> &'static [NoiseKind] {
+        &[NoiseKind::Gaussian, NoiseKind::Uniform]
+    }
+
+    fn name(self) -> &'static str {
         match self {
             NoiseKind::Gaussian => "gaussian",
             NoiseKind::Uniform => "uniform",
         }
     }
 }
+
+crate::impl_kind!(NoiseKind);
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -82,7 +91,7 @@ impl LevelArg {
 
 /// The one error line for a bad level, naming every valid choice (with the task's numbers when
 /// the task is known).
-fn level_error(got: &str, task: Option<(&str, [f64; 2])>) -> String {
+fn level_error(got: &str, task: Option<(EnvKind, [f64; 2])>) -> String {
     let names = match task {
         Some((env, l)) => format!("level1 ({} for {env}) or level2 ({} for {env})", l[0], l[1]),
         None => "level1 or level2 (the task's default levels)".to_string(),
@@ -102,23 +111,39 @@ impl NoiseSpec {
 
     /// Set the level from a number or a level name (`--noise`, `noise.level`), resolving names
     /// against `env`'s default levels and recording the name in `level_name`.
-    pub fn set_level(&mut self, s: &str, env: &str) -> std::result::Result<(), String> {
-        let levels = super::noise_levels(env).map_err(|e| e.to_string());
-        let arg = LevelArg::parse(s).map_err(|e| match &levels {
-            Ok(l) => level_error(s.trim(), Some((env, *l))),
-            Err(_) => e,
-        })?;
+    pub fn set_level(&mut self, s: &str, env: EnvKind) -> std::result::Result<(), String> {
+        let levels = env.noise_levels();
+        let arg = LevelArg::parse(s).map_err(|_| level_error(s.trim(), Some((env, levels))))?;
         match arg {
             LevelArg::Value(x) => {
                 self.level = x;
                 self.level_name = None;
             }
             LevelArg::Named(i) => {
-                self.level = levels?[i];
+                self.level = levels[i];
                 self.level_name = Some(LEVEL_NAMES[i].to_string());
             }
         }
         Ok(())
+    }
+
+    /// This spec with a command line's `--noise-kind` and `--noise` applied (a level name
+    /// resolved against `env`), validated.
+    pub fn with_overrides(
+        &self,
+        kind: Option<NoiseKind>,
+        level: Option<&str>,
+        env: EnvKind,
+    ) -> std::result::Result<NoiseSpec, String> {
+        let mut n = self.clone();
+        if let Some(k) = kind {
+            n.kind = k;
+        }
+        if let Some(l) = level {
+            n.set_level(l, env)?;
+        }
+        n.validate()?;
+        Ok(n)
     }
 
     pub fn add(&self, obs: &mut [f64], rng: &mut ChaCha12Rng) {

@@ -62,8 +62,7 @@ use rand_chacha::ChaCha12Rng;
 use rand_distr::{Distribution, Uniform};
 use serde::{Deserialize, Serialize};
 
-use super::{Env, Model, ModelStep, Step};
-use crate::scenario::EnvConfig;
+use super::env::{Env, Model, ModelStep, Step, bad_snapshot};
 use crate::{Error, Result};
 
 /// `[x, y, φ, u, v, ω, t]`.
@@ -77,7 +76,7 @@ pub const ACT_DIM: usize = 2;
 pub const NOISE_LEVELS: [f64; 2] = [0.05, 0.2];
 
 /// Reference path (GOPS `path_num`).
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Hash, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum RefPath {
     /// y_r = 1.5 sin(2πt/10) (path_num 0).
@@ -181,11 +180,9 @@ impl Default for VehicleConfig {
 
 impl VehicleConfig {
     /// The task's config: `env_config.vehicle` (or the defaults) with the task's path.
-    pub fn from_env_config(path: RefPath, cfg: &EnvConfig) -> Result<Self> {
-        let c = VehicleConfig {
-            path,
-            ..cfg.vehicle.clone().unwrap_or_default()
-        };
+    /// `overrides` (the scenario's `env_config.vehicle`) along `path`, validated.
+    pub fn with_path(path: RefPath, overrides: VehicleConfig) -> Result<Self> {
+        let c = VehicleConfig { path, ..overrides };
         c.validate().map_err(Error::config)?;
         Ok(c)
     }
@@ -494,7 +491,7 @@ impl Env for Vehicle {
     }
     fn restore(&mut self, snap: &[f64]) -> Result<()> {
         if snap.len() != STATE_DIM + 1 {
-            return Err(super::bad_snapshot(self.name, STATE_DIM + 1, snap.len()));
+            return Err(bad_snapshot(self.name, STATE_DIM + 1, snap.len()));
         }
         self.s.copy_from_slice(&snap[..STATE_DIM]);
         self.steps = snap[STATE_DIM] as usize;

@@ -34,7 +34,7 @@ use candle_nn::{Init, VarBuilder};
 use serde::{Deserialize, Serialize};
 
 use super::layers::{Activation, softplus};
-use super::{Actor, Head};
+use super::actor::{Actor, Head, check_lambda, check_sizes};
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -76,15 +76,15 @@ impl Default for LipsNetConfig {
 
 impl LipsNetConfig {
     pub fn validate(&self) -> std::result::Result<(), String> {
-        super::check_sizes("nets.lipsnet.hidden", &self.hidden)?;
-        super::check_sizes("nets.lipsnet.k_hidden", &self.k_hidden)?;
+        check_sizes("nets.lipsnet.hidden", &self.hidden)?;
+        check_sizes("nets.lipsnet.k_hidden", &self.k_hidden)?;
         if !self.k_init.is_finite() {
             return Err(format!(
                 "nets.lipsnet.k_init must be finite (got {})",
                 self.k_init
             ));
         }
-        super::check_lambda("nets.lipsnet.lambda", self.lambda)?;
+        check_lambda("nets.lipsnet.lambda", self.lambda)?;
         if !(self.eps.is_finite() && self.eps > 0.0) {
             return Err(format!("nets.lipsnet.eps must be > 0 (got {})", self.eps));
         }

@@ -49,7 +49,7 @@ use serde::{Deserialize, Serialize};
 
 use super::kernels::{fused_enabled, reversal_drive};
 use super::layers::{Activation, linear, softplus};
-use super::{Actor, Head};
+use super::actor::{Actor, Head, check_sizes};
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -89,7 +89,7 @@ impl Default for LtcConfig {
 
 impl LtcConfig {
     pub fn validate(&self) -> std::result::Result<(), String> {
-        super::check_sizes("nets.ltc.input_hidden", &self.input_hidden)?;
+        check_sizes("nets.ltc.input_hidden", &self.input_hidden)?;
         if self.units > 65_536 {
             return Err(format!(
                 "nets.ltc.units must be at most 65536 (0: automatic; got {})",

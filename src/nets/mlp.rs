@@ -5,7 +5,7 @@ use candle_nn::VarBuilder;
 use serde::{Deserialize, Serialize};
 
 use super::layers::{Activation, Trunk, linear};
-use super::{Actor, Head};
+use super::actor::{Actor, Head, check_sizes};
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -26,7 +26,7 @@ impl Default for MlpConfig {
 
 impl MlpConfig {
     pub fn validate(&self) -> std::result::Result<(), String> {
-        super::check_sizes("nets.mlp.hidden", &self.hidden)
+        check_sizes("nets.mlp.hidden", &self.hidden)
     }
 }
 

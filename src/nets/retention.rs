@@ -13,7 +13,7 @@
 
 use candle_core::{DType, Device, Tensor, Var};
 
-use super::Actor;
+use super::actor::Actor;
 
 /// ∂x_{t+1,i}/∂x_{t,i} for every state unit i at observation `obs` [1, O] from state `state`
 /// [1, S] (None: zero), by one backward pass over S copies of the step (copy b reads out unit

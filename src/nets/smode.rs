@@ -27,7 +27,7 @@ use serde::{Deserialize, Serialize};
 
 use super::kernels::{OdeLeak, OdeSpec, fused_enabled, smode_ode, synaptic_drive};
 use super::layers::{Activation, SnLinear, Trunk, inv_softplus, linear, softplus};
-use super::{Actor, Head};
+use super::actor::{Actor, Head, check_lambda, check_sizes};
 
 /// The leak term of the neuron update. Default `eq15`: with `none`, a neuron whose synapses
 /// close (S → 0) stops integrating and holds its state indefinitely, which under the carried-state
@@ -116,8 +116,8 @@ impl Default for SmodeConfig {
 
 impl SmodeConfig {
     pub fn validate(&self) -> std::result::Result<(), String> {
-        super::check_sizes("nets.smode.input_hidden", &self.input_hidden)?;
-        super::check_sizes("nets.smode.neurons", &self.neurons)?;
+        check_sizes("nets.smode.input_hidden", &self.input_hidden)?;
+        check_sizes("nets.smode.neurons", &self.neurons)?;
         if !self.neurons.is_empty() && self.neurons.len() != 3 {
             return Err(format!(
                 "nets.smode.neurons must list 3 layers (got {:?})",
@@ -136,8 +136,8 @@ impl SmodeConfig {
                 self.elapsed_time
             ));
         }
-        super::check_lambda("nets.smode.lambda1", self.lambda1)?;
-        super::check_lambda("nets.smode.lambda2", self.lambda2)
+        check_lambda("nets.smode.lambda1", self.lambda1)?;
+        check_lambda("nets.smode.lambda2", self.lambda2)
     }
 
     pub fn neurons_for(&self, act_dim: usize) -> Vec<usize> {

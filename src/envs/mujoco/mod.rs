@@ -24,7 +24,7 @@ use std::sync::Arc;
 use mujoco_rs::prelude::{MjData, MjModel, MjtObjBase};
 use rand_chacha::ChaCha12Rng;
 
-use super::{Env, Step};
+use super::env::{Env, Step, bad_snapshot};
 use crate::{Error, Result};
 
 pub use tasks::Task;
@@ -357,7 +357,7 @@ impl Env for MjEnv {
         let na = self.data.act().len();
         let want = self.nq + 2 * self.nv + na + self.nu + 4;
         if snap.len() != want {
-            return Err(super::bad_snapshot(self.task.name(), want, snap.len()));
+            return Err(bad_snapshot(self.task.name(), want, snap.len()));
         }
         if let Some(i) = snap.iter().position(|v| !v.is_finite()) {
             return Err(Error::config(format!(

@@ -85,19 +85,14 @@ fn read_actions(path: &Path, act_dim: usize) -> Result<Vec<Vec<f64>>> {
     Ok(actions)
 }
 
-/// Replay `actions_csv` from `init_state_json` on `env_name` and write `out_csv`.
+/// Replay `actions_csv` from `init_state_json` on `task` and write `out_csv`.
 /// Returns the number of steps written.
 pub fn rollout(
-    env_name: &str,
+    task: Task,
     init_state_json: &Path,
     actions_csv: &Path,
     out_csv: &Path,
 ) -> Result<usize> {
-    let task = Task::from_name(env_name).ok_or_else(|| Error::UnknownName {
-        kind: "MuJoCo env",
-        name: env_name.to_string(),
-        valid: Task::ALL.map(|t| t.name()).join(", "),
-    })?;
     let mut env = MjEnv::new(task)?;
     let name = task.name();
 
@@ -128,7 +123,7 @@ pub fn rollout(
     let actions = read_actions(actions_csv, act_dim)?;
 
     env.set_state(&init.qpos, &init.qvel)?;
-    let obs_dim = crate::envs::Env::obs_dim(&env);
+    let obs_dim = crate::envs::env::Env::obs_dim(&env);
     let mut out = String::from("step,reward,terminated,truncated");
     for k in 0..obs_dim {
         let _ = write!(out, ",obs_{k}");

@@ -25,7 +25,7 @@ use crate::Result;
 
 type Data = MjData<Arc<MjModel>>;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Task {
     Walker2d,
     Hopper,
@@ -71,17 +71,22 @@ impl Task {
 
     /// Gymnasium's id.
     pub fn gym_id(self) -> &'static str {
+        self.gym_aliases()[0]
+    }
+
+    /// The Gymnasium id as a one-entry alias list (`EnvKind`'s aliases).
+    pub fn gym_aliases(self) -> &'static [&'static str] {
         match self {
-            Task::Walker2d => "Walker2d-v5",
-            Task::Hopper => "Hopper-v5",
-            Task::HalfCheetah => "HalfCheetah-v5",
-            Task::Swimmer => "Swimmer-v5",
-            Task::Ant => "Ant-v5",
-            Task::Humanoid => "Humanoid-v5",
-            Task::InvertedPendulum => "InvertedPendulum-v5",
-            Task::InvertedDoublePendulum => "InvertedDoublePendulum-v5",
-            Task::Reacher => "Reacher-v5",
-            Task::Pusher => "Pusher-v5",
+            Task::Walker2d => &["Walker2d-v5"],
+            Task::Hopper => &["Hopper-v5"],
+            Task::HalfCheetah => &["HalfCheetah-v5"],
+            Task::Swimmer => &["Swimmer-v5"],
+            Task::Ant => &["Ant-v5"],
+            Task::Humanoid => &["Humanoid-v5"],
+            Task::InvertedPendulum => &["InvertedPendulum-v5"],
+            Task::InvertedDoublePendulum => &["InvertedDoublePendulum-v5"],
+            Task::Reacher => &["Reacher-v5"],
+            Task::Pusher => &["Pusher-v5"],
         }
     }
 

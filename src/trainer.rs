@@ -23,27 +23,27 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha12Rng;
 use serde_json::{Value, json};
 
-use super::collect::{Envs, finite_or_null};
-use super::offpolicy::{explore_action, make_agent};
-use super::offpolicy::{ActorState, burn_in};
-use super::replay::{Record, Replay};
+use crate::algos::collect::{Envs, finite_or_null};
+use crate::algos::AlgoKind;
+use crate::algos::dsac::Dsac;
+use crate::algos::infadp::Infadp;
+use crate::algos::offpolicy::{LoopConfig, OffPolicyAgent, explore_action};
+use crate::algos::sac::Sac;
+use crate::algos::td3::Td3;
+use crate::algos::offpolicy::{ActorState, burn_in};
+use crate::algos::replay::{Record, Replay};
 use crate::checkpoint::{self, Header};
 use crate::envs::NoisyEnv;
 use crate::metrics::{evaluate, evaluate_with};
-use crate::params::{rng_from_json, rng_to_json, sub_seed};
+use crate::params::{
+    SEED_EVAL_ENV, SEED_EVAL_NOISE, SEED_EXPLORE, SEED_REPLAY, SEED_UPDATE_NOISE, SEED_WEIGHTS,
+    rng_from_json, rng_to_json, sub_seed,
+};
 use crate::progress::Progress;
 use crate::rundir::{CHECKPOINT_DIR, PROGRESS_FILE, write_atomic};
 use crate::scenario::Scenario;
 use crate::{Error, Result};
 
-/// Seed purposes, so each random stream is independent of the others.
-pub const SEED_WEIGHTS: u64 = 1;
-pub const SEED_ENV: u64 = 2;
-pub const SEED_TRAIN_NOISE: u64 = 3;
-pub const SEED_EXPLORE: u64 = 4;
-pub const SEED_REPLAY: u64 = 5;
-pub const SEED_EVAL_ENV: u64 = 6;
-pub const SEED_EVAL_NOISE: u64 = 7;
 
 pub struct TrainOutcome {
     pub steps: u64,
@@ -413,17 +413,53 @@ fn replay_file(step: u64) -> String {
     format!("replay-{step}.safetensors")
 }
 
+/// Build the scenario's agent for a task of these sizes, with its loop settings.
+pub fn make_agent(
+    sc: &Scenario,
+    obs_dim: usize,
+    act_dim: usize,
+) -> Result<(Box<dyn OffPolicyAgent>, LoopConfig)> {
+    let seed = sub_seed(sc.seed, SEED_WEIGHTS);
+    let noise_seed = sub_seed(sc.seed, SEED_UPDATE_NOISE);
+    Ok(match sc.algo() {
+        AlgoKind::Infadp => {
+            let model = crate::envs::make_model(sc.env, &sc.env_config)?.ok_or_else(|| {
+                Error::config(format!(
+                    "infadp needs a differentiable model; {} has none (use another --algo)",
+                    sc.env
+                ))
+            })?;
+            let a = Infadp::new(
+                &sc.infadp, sc.net, &sc.nets, obs_dim, act_dim, model, &sc.noise, seed, noise_seed,
+            )?;
+            (Box::new(a), sc.infadp.loop_config())
+        }
+        AlgoKind::Dsac => {
+            let a = Dsac::new(&sc.dsac, sc.net, &sc.nets, obs_dim, act_dim, seed, noise_seed)?;
+            (Box::new(a), sc.dsac.loop_config())
+        }
+        AlgoKind::Sac => {
+            let a = Sac::new(&sc.sac, sc.net, &sc.nets, obs_dim, act_dim, seed, noise_seed)?;
+            (Box::new(a), sc.sac.loop_config())
+        }
+        AlgoKind::Td3 => {
+            let a = Td3::new(&sc.td3, sc.net, &sc.nets, obs_dim, act_dim, seed, noise_seed)?;
+            (Box::new(a), sc.td3.loop_config())
+        }
+    })
+}
+
+
 /// Train with the scenario's algorithm, as `opts` says.
 pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<TrainOutcome> {
-    let algo = super::canonical_algo(sc.algo_name())?;
-    let mut envs = Envs::new(sc)?;
+    let mut envs = Envs::new(sc.env, &sc.env_config, &sc.noise, sc.seed, sc.num_envs)?;
     let (obs_dim, act_dim) = (envs.obs_dim(), envs.act_dim());
     let mut eval_env = NoisyEnv::new(
-        crate::envs::make_env(&sc.env, &sc.env_config)?,
+        crate::envs::make_env(sc.env, &sc.env_config)?,
         sc.noise.clone(),
         0,
     );
-    let (mut agent, lc) = make_agent(sc, algo, obs_dim, act_dim)?;
+    let (mut agent, lc) = make_agent(sc, obs_dim, act_dim)?;
     let names = agent.metric_names();
     let head = agent.actor().head();
     let stateless = sc.eval.stateless && agent.actor().state_dim() > 0;
@@ -441,9 +477,9 @@ pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<Trai
     let mut explore_rng = ChaCha12Rng::seed_from_u64(sub_seed(sc.seed, SEED_EXPLORE));
     let mut replay_rng = ChaCha12Rng::seed_from_u64(sub_seed(sc.seed, SEED_REPLAY));
     let header = Header {
-        env: sc.env.clone(),
-        net: sc.net.clone(),
-        algo: algo.into(),
+        env: sc.env.to_string(),
+        net: sc.net.to_string(),
+        algo: sc.algo().to_string(),
         obs_dim,
         act_dim,
         step: 0,

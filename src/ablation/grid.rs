@@ -1,0 +1,396 @@
+//! What a grid is: the ablations ([`What`]) with their arms, the grid file
+//! ([`AblationConfig`]), the built-in grids, and the plan of runs it resolves to.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use serde_yaml_ng::Value;
+
+use crate::envs::mujoco::Task;
+use crate::envs::vehicle::RefPath;
+use crate::envs::{EnvConfig, EnvKind, NoiseKind};
+use crate::kind::Kind;
+use crate::scenario::Scenario;
+use crate::{Error, Result};
+
+/// What is ablated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum What {
+    /// Paper §4.4, Fig. 3: both regularisers, λ1 = 0, λ2 = 0, both removed.
+    Regularisers,
+    /// Paper Table 4: spectral normalisation of the output layer on and off.
+    SpectralNorm,
+    /// Paper §4.2, Table 1: the four policy networks, each trained with the task's algorithm.
+    Nets,
+}
+
+impl Kind for What {
+    const WHAT: &'static str = "ablation";
+
+    fn all() -> &'static [What] {
+        &[What::Regularisers, What::SpectralNorm, What::Nets]
+    }
+
+    /// The `--what` name (also the output directory's suffix).
+    fn name(self) -> &'static str {
+        match self {
+            What::Regularisers => "regularisers",
+            What::SpectralNorm => "spectral-norm",
+            What::Nets => "nets",
+        }
+    }
+
+    fn aliases(self) -> &'static [&'static str] {
+        match self {
+            What::Regularisers => &["regularizers"],
+            What::SpectralNorm | What::Nets => &[],
+        }
+    }
+}
+
+crate::impl_kind!(What);
+
+impl What {
+    /// The built-in grid of `smode ablate --env <env> --what <self>`, if there is one.
+    pub fn builtin_grid(self, env: EnvKind) -> Option<(&'static str, &'static str)> {
+        macro_rules! file {
+            ($name:literal) => {
+                Some((concat!("scenarios/", $name), include_str!(concat!("../../scenarios/", $name))))
+            };
+        }
+        match (env, self) {
+            // Paper §4.4 / Fig. 3 and Table 4: one LQR grid serves both SmODE ablations.
+            (EnvKind::Lqr, What::Regularisers | What::SpectralNorm) => file!("ablation-lqr.yaml"),
+            // Paper Table 4: spectral normalisation on and off, Walker2d and Humanoid.
+            (EnvKind::Mujoco(Task::Walker2d), What::SpectralNorm) => {
+                file!("ablation-walker2d-sn.yaml")
+            }
+            (EnvKind::Mujoco(Task::Humanoid), What::SpectralNorm) => {
+                file!("ablation-humanoid-sn.yaml")
+            }
+            // Paper §4.2 / Table 1: the four networks on the double lane change.
+            (EnvKind::Vehicle(RefPath::DoubleLaneChange), What::Nets) => file!("table1-vehicle.yaml"),
+            _ => None,
+        }
+    }
+
+    /// (variant name, scenario overrides) for each arm. Every run starts as SmODE (`plan`), so
+    /// an arm that changes the network says so with `net`.
+    pub fn variants(&self) -> Vec<(&'static str, Vec<(&'static str, &'static str)>)> {
+        match self {
+            What::Regularisers => vec![
+                ("smode", vec![]),
+                ("no-time-constant", vec![("nets.smode.lambda1", "0")]),
+                ("no-state-bound", vec![("nets.smode.lambda2", "0")]),
+                (
+                    "baseline",
+                    vec![("nets.smode.lambda1", "0"), ("nets.smode.lambda2", "0")],
+                ),
+            ],
+            What::SpectralNorm => vec![
+                ("smode", vec![]),
+                (
+                    "no-spectral-norm",
+                    vec![("nets.smode.spectral_norm", "false")],
+                ),
+            ],
+            // Table 1's order: MLP, SmODE, LipsNet, LTC (MPC is the grid's `mpc_baseline`).
+            What::Nets => vec![
+                ("mlp", vec![("net", "mlp")]),
+                ("smode", vec![("net", "smode")]),
+                ("lipsnet", vec![("net", "lipsnet")]),
+                ("ltc", vec![("net", "ltc")]),
+            ],
+        }
+    }
+
+    /// The arms named in `names` (all of them when empty), in the grid's order.
+    pub fn select(
+        &self,
+        names: &[String],
+    ) -> std::result::Result<Vec<(&'static str, Vec<(&'static str, &'static str)>)>, String> {
+        let all = self.variants();
+        if let Some(bad) = names.iter().find(|n| !all.iter().any(|(v, _)| v == n)) {
+            return Err(format!(
+                "variants: '{bad}' is not a variant of --what {} (valid: {})",
+                self.as_str(),
+                all.iter().map(|(v, _)| *v).collect::<Vec<_>>().join(", ")
+            ));
+        }
+        Ok(all
+            .into_iter()
+            .filter(|(v, _)| names.is_empty() || names.iter().any(|n| n == v))
+            .collect())
+    }
+}
+
+/// The grid, from `scenarios/ablation-<env>.yaml` and flags.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct AblationConfig {
+    /// The task. A grid file that names it is for that task only (a contradicting `--env` is
+    /// an error); one that does not (ablation-lqr.yaml) takes `--env`.
+    pub env: EnvKind,
+    /// The ablation this grid is for, the same way: declared, a contradicting `--what` is an
+    /// error; absent, `--what` chooses (ablation-lqr.yaml serves regularisers and spectral-norm).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub what: Option<What>,
+    /// Which of the ablation's arms to run (empty: all), e.g. `[mlp, smode]`.
+    pub variants: Vec<String>,
+    pub noise_kind: NoiseKind,
+    pub levels: Vec<f64>,
+    pub seeds: u64,
+    pub steps: u64,
+    pub eval_episodes: usize,
+    /// Also evaluate the MPC baseline (noise-free, as paper Table 1 / Fig. 2), once per seed with
+    /// that seed's evaluation episodes, and report it beside the grid. Needs a task model.
+    pub mpc_baseline: bool,
+    /// Scenario values applied to every run (`key.path: value`).
+    pub set: std::collections::BTreeMap<String, Value>,
+}
+
+impl Default for AblationConfig {
+    fn default() -> Self {
+        AblationConfig {
+            env: EnvKind::Lqr,
+            what: None,
+            variants: vec![],
+            noise_kind: NoiseKind::Uniform,
+            levels: vec![0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
+            seeds: 5,
+            steps: 40_000,
+            eval_episodes: 20,
+            mpc_baseline: false,
+            set: Default::default(),
+        }
+    }
+}
+
+impl AblationConfig {
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        if self.levels.is_empty() || self.levels.iter().any(|l| !l.is_finite() || *l < 0.0) {
+            return Err("levels must be a non-empty list of numbers >= 0".into());
+        }
+        if self.seeds == 0 || self.seeds > 1000 {
+            return Err(format!(
+                "seeds must be between 1 and 1000 (got {})",
+                self.seeds
+            ));
+        }
+        if self.steps == 0 {
+            return Err("steps must be at least 1".into());
+        }
+        if self.eval_episodes == 0 {
+            return Err("eval_episodes must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Job {
+    pub variant: String,
+    pub level: f64,
+    pub seed: u64,
+    pub scenario: Scenario,
+    pub dir: PathBuf,
+}
+
+/// Build every run's scenario up front, so a bad setting fails before anything trains.
+pub fn plan(cfg: &AblationConfig, what: What, out: &Path) -> Result<Vec<Job>> {
+    let mut jobs = Vec::new();
+    for (variant, sets) in what.select(&cfg.variants).map_err(Error::config)? {
+        for &level in &cfg.levels {
+            for seed in 0..cfg.seeds {
+                let mut ov: Vec<(String, String)> = vec![
+                    ("env".into(), cfg.env.to_string()),
+                    ("net".into(), "smode".into()),
+                    ("seed".into(), seed.to_string()),
+                    ("steps".into(), cfg.steps.to_string()),
+                    ("noise.kind".into(), cfg.noise_kind.as_str().into()),
+                    ("noise.level".into(), level.to_string()),
+                    ("eval.interval".into(), "0".into()),
+                ];
+                for (k, v) in &cfg.set {
+                    ov.push((
+                        k.clone(),
+                        serde_yaml_ng::to_string(v).map_err(|e| Error::config(e.to_string()))?,
+                    ));
+                }
+                for (k, v) in &sets {
+                    ov.push((k.to_string(), v.to_string()));
+                }
+                let scenario = Scenario::load(None, &ov)?;
+                let dir = out
+                    .join("runs")
+                    .join(format!("{variant}-noise{level}-s{seed}"));
+                jobs.push(Job {
+                    variant: variant.into(),
+                    level,
+                    seed,
+                    scenario,
+                    dir,
+                });
+            }
+        }
+    }
+    Ok(jobs)
+}
+
+
+/// What a command line asks of a grid: the task and ablation, a grid file (else the built-in
+/// one), and overrides of the file's values.
+#[derive(Debug, Clone, Default)]
+pub struct GridRequest {
+    pub env: Option<EnvKind>,
+    pub what: Option<What>,
+    pub config: Option<PathBuf>,
+    pub seeds: Option<u64>,
+    pub levels: Option<Vec<f64>>,
+    pub variants: Option<Vec<String>>,
+    pub steps: Option<u64>,
+    pub eval_episodes: Option<usize>,
+}
+
+/// A grid resolved from a request: its settings, where they came from, and its runs.
+#[derive(Debug, Clone)]
+pub struct Grid {
+    pub cfg: AblationConfig,
+    pub what: What,
+    /// The grid file's path, or the built-in grid's name, for error messages.
+    pub origin: String,
+    pub jobs: Vec<Job>,
+    /// `<runs dir>/ablation-<env>-<what>`.
+    pub out: PathBuf,
+}
+
+impl Grid {
+    /// Resolve `req` under `runs_dir`: read the grid file, check it against the flags, apply
+    /// the overrides, validate, and plan every run (so a bad setting fails before anything
+    /// trains or is written).
+    pub fn resolve(req: &GridRequest, runs_dir: &Path) -> Result<Grid> {
+        let (origin, text) = grid_text(req)?;
+        let mut cfg: AblationConfig = serde_yaml_ng::from_str(&text)
+            .map_err(|e| Error::config(format!("{origin}: {e}")))?;
+        // A grid that names its task or its ablation is for that one only: a flag saying
+        // otherwise is a mistake, not an override (table1-vehicle.yaml trains networks).
+        let declared = serde_yaml_ng::from_str::<Value>(&text)
+            .ok()
+            .is_some_and(|v| v.get("env").is_some());
+        let env = match (req.env, declared) {
+            (Some(f), true) if f != cfg.env => {
+                return Err(Error::config(format!(
+                    "{origin} is a grid for --env {}, not {f}",
+                    cfg.env
+                )));
+            }
+            (_, true) => cfg.env,
+            (f, false) => f.unwrap_or(EnvKind::Lqr),
+        };
+        let what = match (req.what, cfg.what) {
+            (Some(f), Some(g)) if f != g => {
+                return Err(Error::config(format!("{origin} is a grid for --what {g}, not {f}")));
+            }
+            (f, g) => f.or(g).unwrap_or(What::Regularisers),
+        };
+        cfg.env = env;
+        cfg.what = Some(what);
+        let from_file = cfg.clone();
+        req.apply(&mut cfg);
+        if let Err(e) = check(&cfg, what) {
+            // Blame the grid file only where it alone is wrong in this way; otherwise a flag is.
+            let blame = if check(&from_file, what).err().as_ref() == Some(&e) {
+                origin.as_str()
+            } else {
+                "command line"
+            };
+            return Err(Error::config(format!("{blame}: {e}")));
+        }
+        let out = runs_dir.join(format!("ablation-{env}-{what}"));
+        // Every run's scenario is the task's built-in one with the grid's `set:` values
+        // applied, resolved as overrides (whose origin reads "command line"): name the file.
+        let jobs = plan(&cfg, what, &out).map_err(|e| {
+            let e = e.to_string();
+            let e = e.strip_prefix("command line: ").unwrap_or(&e).to_string();
+            Error::config(format!("{origin}: set: {e}"))
+        })?;
+        if cfg.mpc_baseline && !env.has_model() {
+            return Err(Error::config(format!(
+                "{origin}: mpc_baseline needs a task with a model, and {env} has none"
+            )));
+        }
+        Ok(Grid { cfg, what, origin, jobs, out })
+    }
+
+    /// The task settings every run shares (`set:` applies to all), which MPC is evaluated on.
+    pub fn env_config(&self) -> EnvConfig {
+        self.jobs
+            .first()
+            .map(|j| j.scenario.env_config.clone())
+            .unwrap_or_default()
+    }
+}
+
+impl GridRequest {
+    fn apply(&self, cfg: &mut AblationConfig) {
+        if let Some(s) = self.seeds {
+            cfg.seeds = s;
+        }
+        if let Some(l) = &self.levels {
+            cfg.levels = l.clone();
+        }
+        if let Some(v) = &self.variants {
+            cfg.variants = v.clone();
+        }
+        if let Some(s) = self.steps {
+            cfg.steps = s;
+        }
+        if let Some(e) = self.eval_episodes {
+            cfg.eval_episodes = e;
+        }
+    }
+}
+
+/// The grid file's text and name: `--config`, else the built-in grid of the flags.
+fn grid_text(req: &GridRequest) -> Result<(String, String)> {
+    if let Some(p) = &req.config {
+        let text = std::fs::read_to_string(p).map_err(|source| Error::Read {
+            path: p.clone(),
+            source,
+        })?;
+        return Ok((p.display().to_string(), text));
+    }
+    let env = req.env.unwrap_or(EnvKind::Lqr);
+    let what = req.what.unwrap_or(What::Regularisers);
+    if let Some((name, text)) = what.builtin_grid(env) {
+        return Ok((name.to_string(), text.to_string()));
+    }
+    let other: Vec<&str> = What::all()
+        .iter()
+        .filter(|w| w.builtin_grid(env).is_some())
+        .map(|w| w.name())
+        .collect();
+    if other.is_empty() {
+        return Err(Error::config(format!(
+            "no built-in ablation grid for {env}; pass --config <grid.yaml>"
+        )));
+    }
+    Err(Error::config(format!(
+        "no built-in ablation grid for {env} --what {what}; {env} has --what {}, or pass --config <grid.yaml>",
+        other.join(", ")
+    )))
+}
+
+fn check(c: &AblationConfig, what: What) -> std::result::Result<(), String> {
+    c.validate()?;
+    what.select(&c.variants)?;
+    // Evaluation results are preallocated per episode: an absurd count would abort on OOM
+    // after every run of the grid had trained.
+    if c.eval_episodes > 1_000_000 {
+        return Err(format!(
+            "eval_episodes must be between 1 and 1000000 (got {})",
+            c.eval_episodes
+        ));
+    }
+    Ok(())
+}

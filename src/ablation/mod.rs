@@ -1,0 +1,14 @@
+//! The paper's ablations as one grid of runs (variant × noise level × seed), trained in
+//! parallel, each evaluated at its own noise level, aggregated into a CSV, a summary table and a
+//! figure. Each finished run leaves `result.csv` in its directory, so an interrupted ablation
+//! resumes without redoing finished runs.
+//!
+//! [`grid`] defines grids and plans their runs, [`run`] runs them, [`report`] summarises them.
+
+pub mod grid;
+pub mod report;
+pub mod run;
+
+pub use grid::{AblationConfig, Grid, GridRequest, Job, What, plan};
+pub use report::{Cell, figure, report_md, results_csv, summarise, summary_md};
+pub use run::{MPC, RunResult, mpc_baseline, run_all, run_job, run_seconds};

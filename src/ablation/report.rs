@@ -1,0 +1,176 @@
+//! A grid's results as a CSV, a markdown summary and a figure.
+
+use std::path::Path;
+
+use super::run::{MPC, RunResult};
+use crate::envs::{EnvKind, NoiseKind};
+use crate::metrics::mean_std;
+use crate::plot::{Panel, Series, save_png};
+use crate::Result;
+
+/// Mean ± std per (variant, level), in grid order.
+pub struct Cell {
+    pub variant: String,
+    pub level: f64,
+    pub tar: (f64, f64),
+    pub fluctuation: (f64, f64),
+    pub n: usize,
+}
+
+pub fn summarise(results: &[RunResult]) -> Vec<Cell> {
+    let mut keys: Vec<(String, f64)> = Vec::new();
+    for r in results {
+        if !keys.iter().any(|(v, l)| *v == r.variant && *l == r.level) {
+            keys.push((r.variant.clone(), r.level));
+        }
+    }
+    keys.into_iter()
+        .map(|(v, l)| {
+            let sel: Vec<&RunResult> = results
+                .iter()
+                .filter(|r| r.variant == v && r.level == l)
+                .collect();
+            Cell {
+                tar: mean_std(&sel.iter().map(|r| r.tar).collect::<Vec<_>>()),
+                fluctuation: mean_std(&sel.iter().map(|r| r.fluctuation).collect::<Vec<_>>()),
+                n: sel.len(),
+                variant: v,
+                level: l,
+            }
+        })
+        .collect()
+}
+
+pub fn results_csv(results: &[RunResult]) -> String {
+    let mut s = String::from("variant,noise,seed,tar,fluctuation\n");
+    for r in results {
+        s.push_str(&format!(
+            "{},{},{},{},{}\n",
+            r.variant, r.level, r.seed, r.tar, r.fluctuation
+        ));
+    }
+    s
+}
+
+pub fn summary_md(cells: &[Cell], kind: NoiseKind) -> String {
+    let mut s = format!(
+        "| variant | {} noise | TAR (mean ± std) | fluctuation (mean ± std) | runs |\n|---|---|---|---|---|\n",
+        kind.as_str()
+    );
+    for c in cells {
+        s.push_str(&format!(
+            "| {} | {} | {:.3} ± {:.3} | {:.5} ± {:.5} | {} |\n",
+            c.variant, c.level, c.tar.0, c.tar.1, c.fluctuation.0, c.fluctuation.1, c.n
+        ));
+    }
+    s
+}
+
+/// `summary.md`: the grid's table, then the MPC baseline as one more row (it observes the
+/// true state, so one row stands for every level) and, where the grid has both `smode` and
+/// `mlp` (`--what nets`), SmODE's change in fluctuation against MLP at each level: the paper's
+/// headline figure is −81.7 % at Gaussian 0.2 (§4.2, Table 1).
+pub fn report_md(cells: &[Cell], kind: NoiseKind, mpc: Option<&Cell>) -> String {
+    let mut s = summary_md(cells, kind);
+    if let Some(m) = mpc {
+        s.push_str(&format!(
+            "| {} | none (true state) | {:.3} ± {:.3} | {:.5} ± {:.5} | {} |\n",
+            MPC, m.tar.0, m.tar.1, m.fluctuation.0, m.fluctuation.1, m.n
+        ));
+        s.push_str(&format!(
+            "\nMPC baseline (noise-free): TAR {:.3} ± {:.3}, fluctuation {:.5} ± {:.5}; mean ± std \
+             over {} seed(s), each on the initial states its runs are evaluated on.\n",
+            m.tar.0, m.tar.1, m.fluctuation.0, m.fluctuation.1, m.n
+        ));
+    }
+    if let Some(line) = fluctuation_change(cells, "smode", "mlp") {
+        s.push_str(&format!(
+            "\nSmODE vs MLP fluctuation: {line} (paper: −81.7% at 0.2)\n"
+        ));
+    }
+    s
+}
+
+/// `−x% at <level>` for every level where both variants have a cell with a non-zero reference:
+/// (mean fluctuation of `of` − that of `vs`) / that of `vs`.
+fn fluctuation_change(cells: &[Cell], of: &str, vs: &str) -> Option<String> {
+    let parts: Vec<String> = cells
+        .iter()
+        .filter(|c| c.variant == of)
+        .filter_map(|c| {
+            let r = cells
+                .iter()
+                .find(|r| r.variant == vs && r.level == c.level)?;
+            (r.fluctuation.0 != 0.0).then(|| {
+                let pct = 100.0 * (c.fluctuation.0 - r.fluctuation.0) / r.fluctuation.0;
+                // The paper writes reductions with a minus sign; so does this, with U+2212.
+                let sign = if pct < 0.0 { "−" } else { "+" };
+                format!("{sign}{:.1}% at {}", pct.abs(), c.level)
+            })
+        })
+        .collect();
+    (!parts.is_empty()).then(|| parts.join(", "))
+}
+
+/// Two panels: TAR and fluctuation against noise, a band (± std) per variant.
+/// The MPC baseline, when given, is a flat line over the levels (it sees no noise).
+pub fn figure(
+    path: &Path,
+    cells: &[Cell],
+    mpc: Option<&Cell>,
+    env: EnvKind,
+    kind: NoiseKind,
+) -> Result<()> {
+    let mut variants: Vec<String> = Vec::new();
+    for c in cells {
+        if !variants.contains(&c.variant) {
+            variants.push(c.variant.clone());
+        }
+    }
+    let panel = |title: &str, y_label: &str, pick: &dyn Fn(&Cell) -> (f64, f64)| Panel {
+        title: format!("{title} ({env})"),
+        x_label: format!("{} observation noise level", kind.as_str()),
+        y_label: y_label.into(),
+        series: variants
+            .iter()
+            .map(|v| {
+                let cs: Vec<&Cell> = cells.iter().filter(|c| &c.variant == v).collect();
+                Series {
+                    label: v.clone(),
+                    x: cs.iter().map(|c| c.level).collect(),
+                    y: cs.iter().map(|c| pick(c).0).collect(),
+                    band: Some(
+                        cs.iter()
+                            .map(|c| (pick(c).0 - pick(c).1, pick(c).0 + pick(c).1))
+                            .collect(),
+                    ),
+                }
+            })
+            .chain(mpc.map(|m| {
+                let (lo, hi) = cells
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |a, c| {
+                        (a.0.min(c.level), a.1.max(c.level))
+                    });
+                Series {
+                    label: format!("{MPC} (noise-free)"),
+                    x: vec![lo, hi],
+                    y: vec![pick(m).0; 2],
+                    band: None,
+                }
+            }))
+            .collect(),
+    };
+    save_png(
+        path,
+        &[
+            panel("TAR", "total average return", &|c| c.tar),
+            panel("Action fluctuation", "fluctuation ratio", &|c| {
+                c.fluctuation
+            }),
+        ],
+        640,
+        480,
+    )
+}
+

@@ -1,0 +1,290 @@
+//! Running a grid's jobs: each trains, is evaluated at its own noise level and leaves
+//! `result.csv`, so an interrupted grid resumes without redoing finished runs; and the MPC
+//! baseline beside it.
+
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha12Rng;
+
+use super::grid::{AblationConfig, Job};
+use crate::control::mpc::{MpcConfig, evaluate_mpc};
+use crate::envs::{EnvConfig, NoisyEnv};
+use crate::metrics::evaluate;
+use crate::params::sub_seed;
+use crate::rundir::{CONFIG_FILE, write_atomic};
+use crate::{Error, Result};
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunResult {
+    pub variant: String,
+    pub level: f64,
+    pub seed: u64,
+    pub tar: f64,
+    pub fluctuation: f64,
+}
+
+const RESULT_FILE: &str = "result.csv";
+
+fn read_result(job: &Job) -> Option<RunResult> {
+    let text = std::fs::read_to_string(job.dir.join(RESULT_FILE)).ok()?;
+    let line = text.lines().nth(1)?;
+    let f: Vec<&str> = line.split(',').collect();
+    Some(RunResult {
+        variant: job.variant.clone(),
+        level: job.level,
+        seed: job.seed,
+        tar: f.get(3)?.parse().ok()?,
+        fluctuation: f.get(4)?.parse().ok()?,
+    })
+}
+
+/// The summed `wall_s` of the finished runs that recorded one, and how many did (results
+/// written before smode recorded it have none).
+pub fn run_seconds(jobs: &[Job]) -> (f64, usize) {
+    let mut total = 0.0;
+    let mut n = 0;
+    for job in jobs {
+        let Ok(text) = std::fs::read_to_string(job.dir.join(RESULT_FILE)) else {
+            continue;
+        };
+        let wall = text
+            .lines()
+            .nth(1)
+            .and_then(|l| l.split(',').nth(5))
+            .and_then(|w| w.parse::<f64>().ok());
+        if let Some(w) = wall {
+            total += w;
+            n += 1;
+        }
+    }
+    (total, n)
+}
+
+/// Train and evaluate one run (its directory is started afresh if an earlier attempt died).
+/// With `stop` set mid-run, training stops after its current step and this returns
+/// [`Error::Interrupted`]; the run has no `result.csv`, so the next invocation redoes it.
+pub fn run_job(
+    job: &Job,
+    eval_episodes: usize,
+    stop: Option<Arc<AtomicBool>>,
+) -> Result<RunResult> {
+    let start = std::time::Instant::now();
+    if job.dir.exists() {
+        std::fs::remove_dir_all(&job.dir).map_err(|source| Error::Write {
+            path: job.dir.clone(),
+            source,
+        })?;
+    }
+    std::fs::create_dir_all(&job.dir).map_err(|source| Error::Write {
+        path: job.dir.clone(),
+        source,
+    })?;
+    write_atomic(
+        &job.dir.join(CONFIG_FILE),
+        job.scenario.to_yaml().as_bytes(),
+    )?;
+    let opts = crate::trainer::TrainOptions {
+        quiet: true,
+        stop,
+        ..Default::default()
+    };
+    crate::trainer::train_with(&job.scenario, &job.dir, &opts)?;
+    let run = crate::trained::load_run(&job.dir, "last")?;
+    let sc = &job.scenario;
+    let noise = sc.noise.clone();
+    let inner = crate::envs::make_env(sc.env, &sc.env_config)?;
+    let mut env = NoisyEnv::new(
+        inner,
+        noise,
+        sub_seed(sc.seed, crate::params::SEED_EVAL_NOISE),
+    );
+    let mut rng =
+        ChaCha12Rng::seed_from_u64(sub_seed(sc.seed, crate::params::SEED_EVAL_ENV));
+    let ev = evaluate(run.actor.as_ref(), &mut env, eval_episodes, &mut rng)?;
+    let r = RunResult {
+        variant: job.variant.clone(),
+        level: job.level,
+        seed: job.seed,
+        tar: ev.tar,
+        fluctuation: ev.fluct,
+    };
+    // wall_s: training and evaluation of this run, so a grid spread over several invocations
+    // can still report what it cost (`run_seconds`).
+    let text = format!(
+        "variant,noise,seed,tar,fluctuation,wall_s\n{},{},{},{},{},{:.1}\n",
+        r.variant,
+        r.level,
+        r.seed,
+        r.tar,
+        r.fluctuation,
+        start.elapsed().as_secs_f64()
+    );
+    write_atomic(&job.dir.join(RESULT_FILE), text.as_bytes())?;
+    Ok(r)
+}
+
+/// Run every job not finished yet on `jobs` worker threads; `tick(done, total)` reports progress.
+/// Once `stop` is set no new run starts, the runs in progress stop after their current step, and
+/// this returns [`Error::GridInterrupted`] (finished runs keep their `result.csv`).
+pub fn run_all(
+    jobs: &[Job],
+    eval_episodes: usize,
+    workers: usize,
+    stop: Option<Arc<AtomicBool>>,
+    out: &Path,
+    tick: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Vec<RunResult>> {
+    let stopped = || stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
+    let results: Mutex<Vec<Option<RunResult>>> = Mutex::new(jobs.iter().map(read_result).collect());
+    let todo: Vec<usize> = (0..jobs.len())
+        .filter(|&i| results.lock().expect("lock")[i].is_none())
+        .collect();
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(jobs.len() - todo.len());
+    let failure: Mutex<Option<Error>> = Mutex::new(None);
+    tick(done.load(Ordering::SeqCst), jobs.len());
+    std::thread::scope(|s| {
+        for _ in 0..workers.max(1).min(todo.len().max(1)) {
+            s.spawn(|| {
+                loop {
+                    if failure.lock().expect("lock").is_some() || stopped() {
+                        return;
+                    }
+                    let k = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(&i) = todo.get(k) else { return };
+                    match run_job(&jobs[i], eval_episodes, stop.clone()) {
+                        Ok(r) => {
+                            results.lock().expect("lock")[i] = Some(r);
+                            tick(done.fetch_add(1, Ordering::SeqCst) + 1, jobs.len());
+                        }
+                        Err(Error::Interrupted { .. }) => return,
+                        Err(e) => {
+                            let mut f = failure.lock().expect("lock");
+                            if f.is_none() {
+                                *f = Some(Error::config(format!(
+                                    "run {}: {e}",
+                                    jobs[i].dir.display()
+                                )));
+                            }
+                            return;
+                        }
+                    }
+                }
+            });
+        }
+    });
+    if let Some(e) = failure.into_inner().expect("lock") {
+        return Err(e);
+    }
+    let results = results.into_inner().expect("lock");
+    let finished = results.iter().filter(|r| r.is_some()).count();
+    if finished < jobs.len() {
+        return Err(Error::GridInterrupted {
+            done: finished,
+            total: jobs.len(),
+            out: out.to_path_buf(),
+        });
+    }
+    Ok(results
+        .into_iter()
+        .map(|r| r.expect("every job ran"))
+        .collect())
+}
+
+/// The variant name of the MPC baseline in `mpc.csv` and the summary.
+pub const MPC: &str = "mpc";
+
+/// The MPC baseline beside a grid (paper Table 1's last row; Fig. 2's noise-free reference):
+/// for every seed of the grid, `eval_episodes` episodes from the initial states that seed's
+/// runs are evaluated on (`evaluate_mpc` draws them from `sub_seed(seed, SEED_EVAL_ENV)`, as
+/// `run_job` does), with the true state observed. Each seed's result is kept in
+/// `<out>/mpc/s<seed>.csv`, so a resumed grid does not plan those episodes again (about 1–2 s of
+/// CPU per vehicle episode, src/control/mpc.rs).
+pub fn mpc_baseline(
+    cfg: &AblationConfig,
+    env_cfg: &EnvConfig,
+    out: &Path,
+    workers: usize,
+) -> Result<Vec<RunResult>> {
+    let dir = out.join("mpc");
+    std::fs::create_dir_all(&dir).map_err(|source| Error::Write {
+        path: dir.clone(),
+        source,
+    })?;
+    let mpc_cfg = MpcConfig::default();
+    write_atomic(
+        &dir.join("mpc.yaml"),
+        serde_yaml_ng::to_string(&mpc_cfg)
+            .map_err(|e| Error::config(e.to_string()))?
+            .as_bytes(),
+    )?;
+    let header = "variant,noise,seed,tar,fluctuation,episodes\n";
+    let cached = |seed: u64| -> Option<RunResult> {
+        let text = std::fs::read_to_string(dir.join(format!("s{seed}.csv"))).ok()?;
+        let f: Vec<&str> = text.lines().nth(1)?.split(',').collect();
+        // A cached result for another episode count is not this grid's baseline.
+        (f.get(5)?.parse::<usize>().ok()? == cfg.eval_episodes).then_some(())?;
+        Some(RunResult {
+            variant: MPC.into(),
+            level: 0.0,
+            seed,
+            tar: f.get(3)?.parse().ok()?,
+            fluctuation: f.get(4)?.parse().ok()?,
+        })
+    };
+    let results: Mutex<Vec<Option<RunResult>>> = Mutex::new((0..cfg.seeds).map(cached).collect());
+    let todo: Vec<u64> = (0..cfg.seeds)
+        .filter(|&s| results.lock().expect("lock")[s as usize].is_none())
+        .collect();
+    let next = AtomicUsize::new(0);
+    let failure: Mutex<Option<Error>> = Mutex::new(None);
+    std::thread::scope(|sc| {
+        for _ in 0..workers.max(1).min(todo.len().max(1)) {
+            sc.spawn(|| {
+                while failure.lock().expect("lock").is_none() {
+                    let Some(&seed) = todo.get(next.fetch_add(1, Ordering::SeqCst)) else {
+                        return;
+                    };
+                    let done = evaluate_mpc(cfg.env, env_cfg, cfg.eval_episodes, seed, &mpc_cfg)
+                        .and_then(|ev| {
+                            let r = RunResult {
+                                variant: MPC.into(),
+                                level: 0.0,
+                                seed,
+                                tar: ev.tar,
+                                fluctuation: ev.fluct,
+                            };
+                            let text = format!(
+                                "{header}{},{},{},{},{},{}\n",
+                                r.variant, r.level, r.seed, r.tar, r.fluctuation, cfg.eval_episodes
+                            );
+                            write_atomic(&dir.join(format!("s{seed}.csv")), text.as_bytes())?;
+                            Ok(r)
+                        });
+                    match done {
+                        Ok(r) => results.lock().expect("lock")[seed as usize] = Some(r),
+                        Err(e) => {
+                            let mut f = failure.lock().expect("lock");
+                            if f.is_none() {
+                                *f = Some(Error::config(format!("MPC baseline, seed {seed}: {e}")));
+                            }
+                        }
+                    }
+                }
+            });
+        }
+    });
+    if let Some(e) = failure.into_inner().expect("lock") {
+        return Err(e);
+    }
+    Ok(results
+        .into_inner()
+        .expect("lock")
+        .into_iter()
+        .map(|r| r.expect("every seed ran"))
+        .collect())
+}
+

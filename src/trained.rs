@@ -1,0 +1,110 @@
+//! A trained run read back from its directory: the scenario it was trained under and its actor
+//! with the checkpoint's weights, for evaluation and figures.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use candle_core::DType;
+use candle_nn::VarMap;
+
+use crate::checkpoint::{check_header, load, load_into};
+use crate::nets::Actor;
+use crate::rundir;
+use crate::scenario::Scenario;
+use crate::{Error, Result};
+
+/// A trained policy read back from a run directory.
+pub struct TrainedRun {
+    pub dir: std::path::PathBuf,
+    pub scenario: Scenario,
+    pub actor: Box<dyn Actor>,
+    pub header: HashMap<String, String>,
+    _vars: VarMap,
+}
+
+/// Load `<dir>/config.yaml` and `<dir>/checkpoints/<which>.safetensors` into a fresh actor.
+pub fn load_run(dir: &Path, which: &str) -> Result<TrainedRun> {
+    load_run_with(dir, which, &[])
+}
+
+/// [`load_run`] with `--set`-style overrides applied on top of the run's config.yaml, for
+/// settings that change how the same weights act (e.g. `nets.smode.reset_state_every_step`).
+/// An override that changes a shape fails the checkpoint load with its usual message.
+pub fn load_run_with(
+    dir: &Path,
+    which: &str,
+    overrides: &[(String, String)],
+) -> Result<TrainedRun> {
+    if which != "last" && which != "best" {
+        return Err(Error::config(format!(
+            "--checkpoint {which}: use last or best"
+        )));
+    }
+    if !dir.is_dir() {
+        let what = if dir.exists() {
+            "is not a directory"
+        } else {
+            "does not exist"
+        };
+        return Err(Error::config(format!(
+            "run directory {} {what}; pass --run <dir> of a trained run",
+            dir.display()
+        )));
+    }
+    let cfg_path = dir.join(rundir::CONFIG_FILE);
+    if !cfg_path.is_file() {
+        return Err(Error::config(format!(
+            "{} has no {}; it is not an smode run directory",
+            dir.display(),
+            rundir::CONFIG_FILE
+        )));
+    }
+    let scenario = Scenario::load_saved(&cfg_path, overrides)?;
+    let path = dir
+        .join(rundir::CHECKPOINT_DIR)
+        .join(format!("{which}.safetensors"));
+    if path.is_dir() {
+        return Err(Error::config(format!(
+            "{} is a directory, not a checkpoint file",
+            path.display()
+        )));
+    }
+    if !path.is_file() {
+        return Err(Error::config(format!(
+            "{} is missing; the run has not reached its first evaluation yet",
+            path.display()
+        )));
+    }
+    let loaded = load(&path)?;
+    let env = crate::envs::make_env(scenario.env, &scenario.env_config)?;
+    let algo = scenario.algo();
+    check_header(
+        &path,
+        &loaded.meta,
+        &[
+            ("env", scenario.env.to_string()),
+            ("net", scenario.net.to_string()),
+            ("algo", algo.to_string()),
+            ("obs_dim", env.obs_dim().to_string()),
+            ("act_dim", env.act_dim().to_string()),
+        ],
+    )?;
+    let vars = VarMap::new();
+    let vb = crate::params::seeded_var_builder(&vars, 0, DType::F32);
+    let actor = crate::nets::build_actor(
+        scenario.net,
+        &scenario.nets,
+        env.obs_dim(),
+        env.act_dim(),
+        algo.head(),
+        vb.pp("actor"),
+    )?;
+    load_into(&path, &vars, &loaded.tensors, "actor.")?;
+    Ok(TrainedRun {
+        dir: dir.to_path_buf(),
+        scenario,
+        actor,
+        header: loaded.meta,
+        _vars: vars,
+    })
+}
