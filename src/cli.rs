@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand};
 use smode::ablation::What;
 use smode::algos::AlgoKind;
+use smode::envs::mujoco::Task;
 use smode::envs::{EnvKind, NoiseKind};
 use smode::kind::KindParser;
 use smode::nets::NetKind;
@@ -134,9 +135,9 @@ pub struct FluctuationArgs {
 
 #[derive(Args, Debug)]
 pub struct RolloutArgs {
-    /// MuJoCo task (walker2d, hopper, ... or a Gymnasium id such as Walker2d-v5).
-    #[arg(long, value_parser = KindParser::<EnvKind>::new())]
-    pub env: EnvKind,
+    /// MuJoCo task (or its Gymnasium id, such as Walker2d-v5).
+    #[arg(long, value_parser = KindParser::<Task>::new())]
+    pub env: Task,
     /// JSON file {"qpos": [...], "qvel": [...]}: the full MuJoCo state to start from.
     #[arg(long)]
     pub init_state: PathBuf,

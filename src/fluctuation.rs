@@ -8,8 +8,12 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
 
-use crate::Result;
+use std::path::Path;
+
 use crate::control::mpc::Controller;
+use crate::plot::{Panel, Series, save_png};
+use crate::rundir::write_atomic;
+use crate::{Error, Result};
 use crate::envs::{Env, NoiseSpec, NoisyEnv};
 use crate::metrics::{Policy, fluctuation, mean_std};
 use crate::nets::Actor;
@@ -213,4 +217,73 @@ pub fn episodes_csv(tr: &Trace) -> String {
         ));
     }
     s
+}
+
+impl Trace {
+    /// Mean return, mean and std of the fluctuation ratio, mean high-frequency share.
+    pub fn summary(&self) -> (f64, (f64, f64), f64) {
+        (
+            mean_std(&self.returns).0,
+            mean_std(&self.fluctuations),
+            mean_std(&self.high_freq_share).0,
+        )
+    }
+
+    /// `trace.csv` and `episodes.csv` in `dir` (created).
+    pub fn write(&self, dir: &Path) -> Result<()> {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| Error::config(format!("cannot create {}: {e}", dir.display())))?;
+        write_atomic(&dir.join("trace.csv"), trace_csv(self).as_bytes())?;
+        write_atomic(&dir.join("episodes.csv"), episodes_csv(self).as_bytes())
+    }
+
+    /// The first episode's action 0 and true-state component `state_index` against the step,
+    /// as two figure series labelled `action_label` and `state_label`.
+    pub fn first_episode(
+        &self,
+        action_label: String,
+        state_label: String,
+        state_index: usize,
+    ) -> (Series, Series) {
+        let ep0: Vec<_> = self.rows.iter().filter(|r| r.episode == 0).collect();
+        let x: Vec<f64> = ep0.iter().map(|r| r.t as f64).collect();
+        let action = Series {
+            label: action_label,
+            x: x.clone(),
+            y: ep0.iter().map(|r| r.action[0]).collect(),
+            band: None,
+        };
+        let state = Series {
+            label: state_label,
+            x,
+            y: ep0.iter().map(|r| r.state[state_index]).collect(),
+            band: None,
+        };
+        (action, state)
+    }
+}
+
+/// The figure of `smode fluctuation`: actions on top, the chosen state component below, one
+/// line per run (and the MPC reference), first episode.
+pub fn figure(path: &Path, env: &dyn Env, state_index: usize, actions: Vec<Series>, states: Vec<Series>) -> Result<()> {
+    let (state_label, action_label) = (env.state_label(state_index), env.action_label(0));
+    save_png(
+        path,
+        &[
+            Panel {
+                title: format!("{action_label}, first episode ({})", env.name()),
+                x_label: "step".into(),
+                y_label: action_label.clone(),
+                series: actions,
+            },
+            Panel {
+                title: format!("{state_label}, first episode"),
+                x_label: "step".into(),
+                y_label: state_label.clone(),
+                series: states,
+            },
+        ],
+        640,
+        480,
+    )
 }

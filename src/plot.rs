@@ -160,15 +160,18 @@ pub fn save_png(path: &std::path::Path, panels: &[Panel], panel_w: u32, h: u32) 
         }
         root.present().map_err(|e| perr(e.to_string()))?;
     }
-    let mut png_bytes = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut png_bytes, w, h);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut wr = enc.write_header().map_err(|e| perr(e.to_string()))?;
-        wr.write_image_data(&buf).map_err(|e| perr(e.to_string()))?;
-    }
+    let png_bytes = encode_png(&buf, w, h).map_err(|e| perr(e.to_string()))?;
     write_atomic(path, &png_bytes)
+}
+
+/// An 8-bit RGB buffer of `w` × `h` pixels as PNG bytes.
+fn encode_png(buf: &[u8], w: u32, h: u32) -> std::result::Result<Vec<u8>, png::EncodingError> {
+    let mut out = Vec::new();
+    let mut enc = png::Encoder::new(&mut out, w, h);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.write_header()?.write_image_data(buf)?;
+    Ok(out)
 }
 
 #[cfg(test)]

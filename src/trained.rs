@@ -6,9 +6,13 @@ use std::path::Path;
 
 use candle_core::DType;
 use candle_nn::VarMap;
+use rand::SeedableRng;
+use rand_chacha::ChaCha12Rng;
 
 use crate::checkpoint::{check_header, load, load_into};
+use crate::envs::{EnvKind, NoiseSpec, NoisyEnv};
 use crate::nets::Actor;
+use crate::params::{SEED_EVAL_ENV, SEED_EVAL_NOISE, sub_seed};
 use crate::rundir;
 use crate::scenario::Scenario;
 use crate::{Error, Result};
@@ -107,4 +111,31 @@ pub fn load_run_with(
         header: loaded.meta,
         _vars: vars,
     })
+}
+
+impl TrainedRun {
+    /// This run's task under `noise`, seeded as training's evaluations are from `seed`
+    /// (`SEED_EVAL_NOISE` for the noise, `SEED_EVAL_ENV` for the initial states): the
+    /// environment, the generator of initial states, and the noise seed.
+    pub fn eval_env(&self, noise: NoiseSpec, seed: u64) -> Result<(NoisyEnv, ChaCha12Rng, u64)> {
+        let sc = &self.scenario;
+        let inner = crate::envs::make_env(sc.env, &sc.env_config)?;
+        let noise_seed = sub_seed(seed, SEED_EVAL_NOISE);
+        let env = NoisyEnv::new(inner, noise, noise_seed);
+        let rng = ChaCha12Rng::seed_from_u64(sub_seed(seed, SEED_EVAL_ENV));
+        Ok((env, rng, noise_seed))
+    }
+
+    /// The optimal return from an initial observation, where it is known in closed form
+    /// (LQR: the discrete Riccati solution over the episode).
+    pub fn optimal_return(&self) -> Result<Option<impl Fn(&[f64]) -> f64 + use<>>> {
+        let sc = &self.scenario;
+        if sc.env != EnvKind::Lqr {
+            return Ok(None);
+        }
+        let c = sc.env_config.lqr()?;
+        Ok(Some(move |x0: &[f64]| {
+            crate::riccati::optimal_return(&c, [x0[0], x0[1]], c.max_steps)
+        }))
+    }
 }

@@ -10,5 +10,5 @@ pub mod report;
 pub mod run;
 
 pub use grid::{AblationConfig, Grid, GridRequest, Job, What, plan};
-pub use report::{Cell, figure, report_md, results_csv, summarise, summary_md};
+pub use report::{Cell, figure, report_md, results_csv, summarise, summary_md, write_outputs};
 pub use run::{MPC, RunResult, mpc_baseline, run_all, run_job, run_seconds};

@@ -2,7 +2,9 @@
 
 use std::path::Path;
 
+use super::grid::AblationConfig;
 use super::run::{MPC, RunResult};
+use crate::rundir::write_atomic;
 use crate::envs::{EnvKind, NoiseKind};
 use crate::metrics::mean_std;
 use crate::plot::{Panel, Series, save_png};
@@ -174,3 +176,19 @@ pub fn figure(
     )
 }
 
+
+/// Everything a finished grid writes into `out`: `ablation.csv`, `summary.md` (returned) and
+/// `ablation.png`.
+pub fn write_outputs(
+    out: &Path,
+    results: &[RunResult],
+    cfg: &AblationConfig,
+    mpc: Option<&Cell>,
+) -> Result<String> {
+    let cells = summarise(results);
+    write_atomic(&out.join("ablation.csv"), results_csv(results).as_bytes())?;
+    let summary = report_md(&cells, cfg.noise_kind, mpc);
+    write_atomic(&out.join("summary.md"), summary.as_bytes())?;
+    figure(&out.join("ablation.png"), &cells, mpc, cfg.env, cfg.noise_kind)?;
+    Ok(summary)
+}

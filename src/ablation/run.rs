@@ -221,21 +221,7 @@ pub fn mpc_baseline(
             .map_err(|e| Error::config(e.to_string()))?
             .as_bytes(),
     )?;
-    let header = "variant,noise,seed,tar,fluctuation,episodes\n";
-    let cached = |seed: u64| -> Option<RunResult> {
-        let text = std::fs::read_to_string(dir.join(format!("s{seed}.csv"))).ok()?;
-        let f: Vec<&str> = text.lines().nth(1)?.split(',').collect();
-        // A cached result for another episode count is not this grid's baseline.
-        (f.get(5)?.parse::<usize>().ok()? == cfg.eval_episodes).then_some(())?;
-        Some(RunResult {
-            variant: MPC.into(),
-            level: 0.0,
-            seed,
-            tar: f.get(3)?.parse().ok()?,
-            fluctuation: f.get(4)?.parse().ok()?,
-        })
-    };
-    let results: Mutex<Vec<Option<RunResult>>> = Mutex::new((0..cfg.seeds).map(cached).collect());
+    let results: Mutex<Vec<Option<RunResult>>> = Mutex::new((0..cfg.seeds).map(|s| cached_mpc(&dir, s, cfg.eval_episodes)).collect());
     let todo: Vec<u64> = (0..cfg.seeds)
         .filter(|&s| results.lock().expect("lock")[s as usize].is_none())
         .collect();
@@ -248,22 +234,7 @@ pub fn mpc_baseline(
                     let Some(&seed) = todo.get(next.fetch_add(1, Ordering::SeqCst)) else {
                         return;
                     };
-                    let done = evaluate_mpc(cfg.env, env_cfg, cfg.eval_episodes, seed, &mpc_cfg)
-                        .and_then(|ev| {
-                            let r = RunResult {
-                                variant: MPC.into(),
-                                level: 0.0,
-                                seed,
-                                tar: ev.tar,
-                                fluctuation: ev.fluct,
-                            };
-                            let text = format!(
-                                "{header}{},{},{},{},{},{}\n",
-                                r.variant, r.level, r.seed, r.tar, r.fluctuation, cfg.eval_episodes
-                            );
-                            write_atomic(&dir.join(format!("s{seed}.csv")), text.as_bytes())?;
-                            Ok(r)
-                        });
+                    let done = mpc_seed(cfg, env_cfg, &dir, seed, &mpc_cfg);
                     match done {
                         Ok(r) => results.lock().expect("lock")[seed as usize] = Some(r),
                         Err(e) => {
@@ -288,3 +259,44 @@ pub fn mpc_baseline(
         .collect())
 }
 
+const MPC_HEADER: &str = "variant,noise,seed,tar,fluctuation,episodes\n";
+
+/// A seed's baseline from an earlier invocation (`<dir>/s<seed>.csv`), if it was made with this
+/// episode count.
+fn cached_mpc(dir: &Path, seed: u64, episodes: usize) -> Option<RunResult> {
+    let text = std::fs::read_to_string(dir.join(format!("s{seed}.csv"))).ok()?;
+    let f: Vec<&str> = text.lines().nth(1)?.split(',').collect();
+    // A cached result for another episode count is not this grid's baseline.
+    (f.get(5)?.parse::<usize>().ok()? == episodes).then_some(())?;
+    Some(RunResult {
+        variant: MPC.into(),
+        level: 0.0,
+        seed,
+        tar: f.get(3)?.parse().ok()?,
+        fluctuation: f.get(4)?.parse().ok()?,
+    })
+}
+
+/// One seed's baseline, written to `<dir>/s<seed>.csv`.
+fn mpc_seed(
+    cfg: &AblationConfig,
+    env_cfg: &EnvConfig,
+    dir: &Path,
+    seed: u64,
+    mpc_cfg: &MpcConfig,
+) -> Result<RunResult> {
+    let ev = evaluate_mpc(cfg.env, env_cfg, cfg.eval_episodes, seed, mpc_cfg)?;
+    let r = RunResult {
+        variant: MPC.into(),
+        level: 0.0,
+        seed,
+        tar: ev.tar,
+        fluctuation: ev.fluct,
+    };
+    let text = format!(
+        "{MPC_HEADER}{},{},{},{},{},{}\n",
+        r.variant, r.level, r.seed, r.tar, r.fluctuation, cfg.eval_episodes
+    );
+    write_atomic(&dir.join(format!("s{seed}.csv")), text.as_bytes())?;
+    Ok(r)
+}

@@ -29,7 +29,6 @@ pub fn run(cli: &Cli, a: &AblateArgs) -> Result<()> {
     let grid = Grid::resolve(&req, &cli.runs_dir())?;
     let (cfg, what, jobs, out) = (&grid.cfg, grid.what, &grid.jobs, &grid.out);
     let env = cfg.env;
-    let env_cfg = grid.env_config();
     std::fs::create_dir_all(&out)
         .with_context(|| format!("cannot create {}; pass a writable --out", out.display()))?;
     write_atomic(
@@ -38,21 +37,7 @@ pub fn run(cli: &Cli, a: &AblateArgs) -> Result<()> {
     )?;
 
     let start = Instant::now();
-    // The baseline first: it is minutes, the grid hours, and a failure should show before the
-    // grid trains.
-    let mpc = if cfg.mpc_baseline {
-        if !cli.quiet {
-            eprintln!(
-                "MPC baseline: {} seeds x {} episodes, noise-free",
-                cfg.seeds, cfg.eval_episodes
-            );
-        }
-        let r = ablation::mpc_baseline(&cfg, &env_cfg, &out, jobs_n)?;
-        write_atomic(&out.join("mpc.csv"), ablation::results_csv(&r).as_bytes())?;
-        ablation::summarise(&r).into_iter().next()
-    } else {
-        None
-    };
+    let mpc = mpc_baseline(cli, &grid, jobs_n)?;
     let progress = std::sync::Mutex::new(smode::progress::Progress::new(
         jobs.len() as u64,
         "ablate runs",
@@ -75,20 +60,7 @@ pub fn run(cli: &Cli, a: &AblateArgs) -> Result<()> {
             return Err(e.into());
         }
     };
-    let cells = ablation::summarise(&results);
-    write_atomic(
-        &out.join("ablation.csv"),
-        ablation::results_csv(&results).as_bytes(),
-    )?;
-    let summary = ablation::report_md(&cells, cfg.noise_kind, mpc.as_ref());
-    write_atomic(&out.join("summary.md"), summary.as_bytes())?;
-    ablation::figure(
-        &out.join("ablation.png"),
-        &cells,
-        mpc.as_ref(),
-        env,
-        cfg.noise_kind,
-    )?;
+    let summary = ablation::write_outputs(out, &results, cfg, mpc.as_ref())?;
     let wall = start.elapsed().as_secs_f64();
     progress.lock().expect("lock").finish("");
     print!("{summary}");
@@ -110,4 +82,22 @@ pub fn run(cli: &Cli, a: &AblateArgs) -> Result<()> {
         out.display()
     );
     Ok(())
+}
+
+/// The MPC baseline first, where the grid asks for it: it is minutes, the grid hours, and a
+/// failure should show before the grid trains.
+fn mpc_baseline(cli: &Cli, grid: &Grid, jobs_n: usize) -> Result<Option<ablation::Cell>> {
+    let cfg = &grid.cfg;
+    if !cfg.mpc_baseline {
+        return Ok(None);
+    }
+    if !cli.quiet {
+        eprintln!(
+            "MPC baseline: {} seeds x {} episodes, noise-free",
+            cfg.seeds, cfg.eval_episodes
+        );
+    }
+    let r = ablation::mpc_baseline(cfg, &grid.env_config(), &grid.out, jobs_n)?;
+    write_atomic(&grid.out.join("mpc.csv"), ablation::results_csv(&r).as_bytes())?;
+    Ok(ablation::summarise(&r).into_iter().next())
 }

@@ -1,23 +1,19 @@
-use anyhow::{Context, Result};
-use rand::SeedableRng;
-use rand_chacha::ChaCha12Rng;
+use std::path::Path;
 
-use smode::trained::load_run_with;
-use smode::envs::{EnvKind, LevelArg, NoiseSpec, NoisyEnv};
+use anyhow::{Context, Result};
+
+use smode::envs::{LevelArg, NoiseSpec};
 use smode::kind::Kind;
+use smode::metrics::{FilterReport, evaluate, evaluate_filter};
 use smode::nets::NetKind;
-use smode::metrics::{evaluate, evaluate_filter};
-use smode::params::sub_seed;
 use smode::rundir::{newest_run, write_atomic};
+use smode::trained::{TrainedRun, load_run_with};
 
 use crate::cli::{Cli, EvalArgs};
 
 pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
     if a.episodes == 0 || a.episodes > 1_000_000 {
-        anyhow::bail!(
-            "--episodes must be between 1 and 1000000 (got {})",
-            a.episodes
-        );
+        anyhow::bail!("--episodes must be between 1 and 1000000 (got {})", a.episodes);
     }
     if let Some(c) = &a.controller {
         return controller(cli, a, c);
@@ -26,32 +22,7 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
         Some(d) => (d.clone(), false),
         None => (newest_run(&cli.runs_dir())?, true),
     };
-    // The actors with an ODE state read this flag; the others have nothing to zero.
-    let overrides: Vec<(String, String)> = if a.stateless {
-        NetKind::all()
-            .iter()
-            .filter(|n| n.has_ode_state())
-            .map(|n| (format!("nets.{n}.reset_state_every_step"), "true".into()))
-            .collect()
-    } else {
-        Vec::new()
-    };
-    // A failed load of the newest run says which run it was.
-    let run = match load_run_with(&dir, &a.checkpoint, &overrides) {
-        Ok(r) => r,
-        Err(e) if newest => {
-            return Err(anyhow::Error::new(e)
-                .context(format!("the newest run under {}", cli.runs_dir().display())));
-        }
-        Err(e) => return Err(e.into()),
-    };
-    if a.stateless && run.actor.state_dim() == 0 {
-        anyhow::bail!(
-            "--stateless zeroes the ODE state of smode and ltc actors; {} is a {} run, drop --stateless",
-            dir.display(),
-            run.scenario.net
-        );
-    }
+    let run = load(cli, a, &dir, newest)?;
     let noise = run
         .scenario
         .noise
@@ -66,49 +37,19 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
         );
     }
     let seed = cli.seed.unwrap_or(run.scenario.seed);
-    let sc = &run.scenario;
-    let inner = smode::envs::make_env(sc.env, &sc.env_config)?;
-    let noise_seed = sub_seed(seed, smode::params::SEED_EVAL_NOISE);
-    let mut env = NoisyEnv::new(inner, NoiseSpec { ..noise.clone() }, noise_seed);
-    let mut rng = ChaCha12Rng::seed_from_u64(sub_seed(seed, smode::params::SEED_EVAL_ENV));
+    let (mut env, mut rng, noise_seed) = run.eval_env(noise.clone(), seed)?;
     // Recurrent actors evaluated with their state carried also get the filter diagnostics.
     let (ev, filter) = if a.stateless {
         (evaluate(run.actor.as_ref(), &mut env, a.episodes, &mut rng)?, None)
     } else {
         evaluate_filter(run.actor.as_ref(), &mut env, a.episodes, &mut rng, noise_seed)?
     };
-
-    // One folder per (noise, checkpoint, state protocol), so no evaluation overwrites another;
-    // the default (last, carried) keeps the plain `<kind>-<level>` name.
-    let mut leaf = format!("{}-{}", noise.kind.as_str(), noise.level);
-    if a.checkpoint == "best" {
-        leaf.push_str("-best");
-    }
-    if a.stateless {
-        leaf.push_str("-stateless");
-    }
-    let out_dir = dir.join("eval").join(leaf);
-    std::fs::create_dir_all(&out_dir).with_context(|| {
-        format!(
-            "cannot create {}; is the run directory writable?",
-            out_dir.display()
-        )
-    })?;
-    let text = smode::metrics::eval_csv_with(&noise, &ev, filter.as_ref())?;
-    write_atomic(&out_dir.join("eval.csv"), text.as_bytes())?;
-    let optimal = (sc.env == EnvKind::Lqr)
-        .then(|| sc.env_config.lqr())
-        .transpose()?;
-    let text = smode::metrics::episodes_csv(&ev, |x0| {
-        optimal
-            .as_ref()
-            .map(|c| smode::riccati::optimal_return(c, [x0[0], x0[1]], c.max_steps))
-    })?;
-    write_atomic(&out_dir.join("episodes.csv"), text.as_bytes())?;
+    let out_dir = dir.join("eval").join(leaf(&noise, &a.checkpoint, a.stateless));
+    write_results(&run, &out_dir, &noise, &ev, filter.as_ref())?;
     println!(
         "eval {}  noise {} {}  episodes {}  TAR {:.3} ± {:.3}  fluctuation {:.5} ± {:.5}  -> {}",
         dir.display(),
-        noise.kind.as_str(),
+        noise.kind,
         noise.level,
         a.episodes,
         ev.tar,
@@ -129,6 +70,68 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
     Ok(())
 }
 
+/// The run, with the ODE state zeroed at every step under `--stateless`.
+fn load(cli: &Cli, a: &EvalArgs, dir: &Path, newest: bool) -> Result<TrainedRun> {
+    // The actors with an ODE state read this flag; the others have nothing to zero.
+    let overrides: Vec<(String, String)> = if a.stateless {
+        NetKind::all()
+            .iter()
+            .filter(|n| n.has_ode_state())
+            .map(|n| (format!("nets.{n}.reset_state_every_step"), "true".into()))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    // A failed load of the newest run says which run it was.
+    let run = match load_run_with(dir, &a.checkpoint, &overrides) {
+        Ok(r) => r,
+        Err(e) if newest => {
+            return Err(anyhow::Error::new(e)
+                .context(format!("the newest run under {}", cli.runs_dir().display())));
+        }
+        Err(e) => return Err(e.into()),
+    };
+    if a.stateless && !run.scenario.net.has_ode_state() {
+        anyhow::bail!(
+            "--stateless zeroes the ODE state of smode and ltc actors; {} is a {} run, drop --stateless",
+            dir.display(),
+            run.scenario.net
+        );
+    }
+    Ok(run)
+}
+
+/// One folder per (noise, checkpoint, state protocol), so no evaluation overwrites another;
+/// the default (last, carried) keeps the plain `<kind>-<level>` name.
+fn leaf(noise: &NoiseSpec, checkpoint: &str, stateless: bool) -> String {
+    let mut leaf = format!("{}-{}", noise.kind, noise.level);
+    if checkpoint == "best" {
+        leaf.push_str("-best");
+    }
+    if stateless {
+        leaf.push_str("-stateless");
+    }
+    leaf
+}
+
+fn write_results(
+    run: &TrainedRun,
+    out_dir: &Path,
+    noise: &NoiseSpec,
+    ev: &smode::metrics::Evaluation,
+    filter: Option<&FilterReport>,
+) -> Result<()> {
+    std::fs::create_dir_all(out_dir).with_context(|| {
+        format!("cannot create {}; is the run directory writable?", out_dir.display())
+    })?;
+    let text = smode::metrics::eval_csv_with(noise, ev, filter)?;
+    write_atomic(&out_dir.join("eval.csv"), text.as_bytes())?;
+    let optimal = run.optimal_return()?;
+    let text = smode::metrics::episodes_csv(ev, |x0| optimal.as_ref().map(|f| f(x0)))?;
+    write_atomic(&out_dir.join("episodes.csv"), text.as_bytes())?;
+    Ok(())
+}
+
 /// `smode eval --controller mpc --env <task>`: the model-based baseline, no trained run.
 fn controller(cli: &Cli, a: &EvalArgs, name: &str) -> Result<()> {
     if name != "mpc" {
@@ -143,7 +146,7 @@ fn controller(cli: &Cli, a: &EvalArgs, name: &str) -> Result<()> {
     {
         anyhow::bail!("the MPC baseline observes the true state (as in the paper); drop --noise");
     }
-    let sc = smode::scenario::Scenario::load(None, &[("env".into(), format!("'{env}'"))])?;
+    let sc = smode::scenario::Scenario::load(None, &[("env".into(), env.to_string())])?;
     let seed = cli.seed.unwrap_or(sc.seed);
     let cfg = smode::control::mpc::MpcConfig::default();
     let ev = smode::control::mpc::evaluate_mpc(env, &sc.env_config, a.episodes, seed, &cfg)?;
@@ -151,26 +154,15 @@ fn controller(cli: &Cli, a: &EvalArgs, name: &str) -> Result<()> {
     std::fs::create_dir_all(&out_dir)
         .with_context(|| format!("cannot create {}; pass a writable --out", out_dir.display()))?;
     let noise = NoiseSpec::default();
-    write_atomic(
-        &out_dir.join("eval.csv"),
-        smode::metrics::eval_csv(&noise, &ev)?.as_bytes(),
-    )?;
+    write_atomic(&out_dir.join("eval.csv"), smode::metrics::eval_csv(&noise, &ev)?.as_bytes())?;
     write_atomic(
         &out_dir.join("episodes.csv"),
         smode::metrics::episodes_csv(&ev, |_| None)?.as_bytes(),
     )?;
-    write_atomic(
-        &out_dir.join("mpc.yaml"),
-        serde_yaml_ng::to_string(&cfg)?.as_bytes(),
-    )?;
+    write_atomic(&out_dir.join("mpc.yaml"), serde_yaml_ng::to_string(&cfg)?.as_bytes())?;
     println!(
         "mpc {env}  episodes {}  TAR {:.3} ± {:.3}  fluctuation {:.5} ± {:.5}  -> {}",
-        a.episodes,
-        ev.tar,
-        ev.tar_std,
-        ev.fluct,
-        ev.fluct_std,
-        out_dir.display()
+        a.episodes, ev.tar, ev.tar_std, ev.fluct, ev.fluct_std, out_dir.display()
     );
     Ok(())
 }

@@ -155,45 +155,90 @@ impl<'a> Mpc<'a> {
         Ok(cost)
     }
 
+    /// Cost J(z), gradient g = ∇J and a symmetrised finite-difference Hessian H of the plan
+    /// `z`, from the exact gradients at z and z ± ε e_j evaluated in one batch.
+    fn grad_hessian(&self, s0: &Tensor, z: &[f64]) -> Result<(f64, Vec<f64>, Vec<f64>)> {
+        let n = z.len();
+        let eps = self.cfg.fd_step;
+        let mut rows = Vec::with_capacity((2 * n + 1) * n);
+        rows.extend_from_slice(z);
+        for j in 0..n {
+            for sign in [1.0, -1.0] {
+                let mut r = z.to_vec();
+                r[j] += sign * eps;
+                rows.extend(r);
+            }
+        }
+        let var = Var::from_tensor(&Tensor::from_vec(rows, (2 * n + 1, n), &Device::Cpu)?)?;
+        let costs = self.cost(s0, var.as_tensor())?;
+        let grads = costs.sum_all()?.backward()?;
+        let g_all = grads
+            .get(var.as_tensor())
+            .ok_or_else(|| Error::config("mpc: the model gives no gradient for the action"))?
+            .to_vec2::<f64>()?;
+        let j0 = costs.i(0)?.to_scalar::<f64>()?;
+        let mut h = vec![0.0; n * n];
+        for j in 0..n {
+            for i in 0..n {
+                h[i * n + j] = (g_all[1 + 2 * j][i] - g_all[2 + 2 * j][i]) / (2.0 * eps);
+            }
+        }
+        for i in 0..n {
+            for j in 0..i {
+                let s = 0.5 * (h[i * n + j] + h[j * n + i]);
+                h[i * n + j] = s;
+                h[j * n + i] = s;
+            }
+        }
+        Ok((j0, g_all[0].clone(), h))
+    }
+
+    /// Damped Newton steps on the free coordinates, one per damping level whose system is
+    /// positive definite, clipped to the box; a projected gradient step when none is. Returns
+    /// the candidate plans back to back and their count.
+    fn candidates(&self, z: &[f64], g: &[f64], h: &[f64], free: &[usize]) -> (Vec<f64>, usize) {
+        let (n, nf) = (z.len(), free.len());
+        let lim = 1.0 - self.cfg.margin;
+        let scale = free.iter().map(|&i| h[i * n + i].abs()).sum::<f64>() / nf as f64 + 1e-12;
+        let mut cands: Vec<f64> = Vec::new();
+        let mut count = 0;
+        for mu in &self.cfg.damping {
+            let mut a = vec![0.0; nf * nf];
+            for (p, &i) in free.iter().enumerate() {
+                for (q, &j) in free.iter().enumerate() {
+                    a[p * nf + q] = h[i * n + j];
+                }
+                a[p * nf + p] += mu * scale;
+            }
+            let rhs: Vec<f64> = free.iter().map(|&i| -g[i]).collect();
+            if let Some(d) = cholesky_solve(&mut a, &rhs, nf) {
+                let mut c = z.to_vec();
+                for (p, &i) in free.iter().enumerate() {
+                    c[i] = (c[i] + d[p]).clamp(-lim, lim);
+                }
+                cands.extend(c);
+                count += 1;
+            }
+        }
+        if count == 0 {
+            let mut c = z.to_vec();
+            for &i in free {
+                c[i] = (c[i] - g[i] / scale).clamp(-lim, lim);
+            }
+            cands.extend(c);
+            count = 1;
+        }
+        (cands, count)
+    }
+
     fn newton(&mut self, s0: &Tensor, iters: usize) -> Result<()> {
         let n = self.plan.len();
-        let (eps, lim) = (self.cfg.fd_step, 1.0 - self.cfg.margin);
-        let dev = Device::Cpu;
+        let lim = 1.0 - self.cfg.margin;
         for _ in 0..iters {
-            // 1. Gradients at z and z ± ε e_j in one batch.
-            let z = &self.plan;
-            let mut rows = Vec::with_capacity((2 * n + 1) * n);
-            rows.extend_from_slice(z);
-            for j in 0..n {
-                for sign in [1.0, -1.0] {
-                    let mut r = z.clone();
-                    r[j] += sign * eps;
-                    rows.extend(r);
-                }
-            }
-            let var = Var::from_tensor(&Tensor::from_vec(rows, (2 * n + 1, n), &dev)?)?;
-            let costs = self.cost(s0, var.as_tensor())?;
-            let grads = costs.sum_all()?.backward()?;
-            let g_all = grads
-                .get(var.as_tensor())
-                .ok_or_else(|| Error::config("mpc: the model gives no gradient for the action"))?
-                .to_vec2::<f64>()?;
-            let j0 = costs.i(0)?.to_scalar::<f64>()?;
-            let g = &g_all[0];
-            let mut h = vec![0.0; n * n];
-            for j in 0..n {
-                for i in 0..n {
-                    h[i * n + j] = (g_all[1 + 2 * j][i] - g_all[2 + 2 * j][i]) / (2.0 * eps);
-                }
-            }
-            for i in 0..n {
-                for j in 0..i {
-                    let s = 0.5 * (h[i * n + j] + h[j * n + i]);
-                    h[i * n + j] = s;
-                    h[j * n + i] = s;
-                }
-            }
-            // 2. Active set and damped Newton candidates.
+            // 1. Cost, gradient and Hessian at the current plan.
+            let z = self.plan.clone();
+            let (j0, g, h) = self.grad_hessian(s0, &z)?;
+            // 2. Active set (coordinates at a bound pushed outwards stay there) and candidates.
             let free: Vec<usize> = (0..n)
                 .filter(|&i| {
                     !((z[i] >= lim - 1e-12 && g[i] < 0.0) || (z[i] <= -lim + 1e-12 && g[i] > 0.0))
@@ -202,39 +247,9 @@ impl<'a> Mpc<'a> {
             if free.is_empty() {
                 break;
             }
-            let nf = free.len();
-            let scale = free.iter().map(|&i| h[i * n + i].abs()).sum::<f64>() / nf as f64 + 1e-12;
-            let mut cands: Vec<f64> = Vec::new();
-            let mut count = 0;
-            for mu in &self.cfg.damping {
-                let mut a = vec![0.0; nf * nf];
-                for (p, &i) in free.iter().enumerate() {
-                    for (q, &j) in free.iter().enumerate() {
-                        a[p * nf + q] = h[i * n + j];
-                    }
-                    a[p * nf + p] += mu * scale;
-                }
-                let rhs: Vec<f64> = free.iter().map(|&i| -g[i]).collect();
-                if let Some(d) = cholesky_solve(&mut a, &rhs, nf) {
-                    let mut c = z.clone();
-                    for (p, &i) in free.iter().enumerate() {
-                        c[i] = (c[i] + d[p]).clamp(-lim, lim);
-                    }
-                    cands.extend(c);
-                    count += 1;
-                }
-            }
-            // A projected gradient step as the fallback when no damping level gives a PD system.
-            if count == 0 {
-                let mut c = z.clone();
-                for &i in &free {
-                    c[i] = (c[i] - g[i] / scale).clamp(-lim, lim);
-                }
-                cands.extend(c);
-                count = 1;
-            }
+            let (cands, count) = self.candidates(&z, &g, &h, &free);
             // 3. Score all candidates at once; keep the best if it improves.
-            let ct = Tensor::from_vec(cands.clone(), (count, n), &dev)?;
+            let ct = Tensor::from_vec(cands.clone(), (count, n), &Device::Cpu)?;
             let jc = self.cost(s0, &ct)?.to_vec1::<f64>()?;
             let (best, jb) = jc
                 .iter()

@@ -22,6 +22,7 @@ use rand_distr::{Distribution, StandardNormal, Uniform};
 use std::sync::Arc;
 
 use crate::Result;
+use crate::kind::Kind;
 
 type Data = MjData<Arc<MjModel>>;
 
@@ -92,10 +93,7 @@ impl Task {
 
     /// Accepts smode names and Gymnasium ids ("Walker2d-v5", "walker2d-v5"), case-insensitive.
     pub fn from_name(name: &str) -> Option<Task> {
-        let lower = name.to_ascii_lowercase();
-        Task::ALL
-            .into_iter()
-            .find(|t| t.name() == lower || t.gym_id().to_ascii_lowercase() == lower)
+        <Task as Kind>::parse(name).ok()
     }
 
     pub fn xml(self) -> &'static str {
@@ -484,3 +482,22 @@ pub fn reset_state(
     }
     (qpos, qvel)
 }
+
+/// `smode rollout --env` takes a MuJoCo task only: its own name list and error line.
+impl Kind for Task {
+    const WHAT: &'static str = "MuJoCo env";
+
+    fn all() -> &'static [Task] {
+        &Task::ALL
+    }
+
+    fn name(self) -> &'static str {
+        Task::name(self)
+    }
+
+    fn aliases(self) -> &'static [&'static str] {
+        self.gym_aliases()
+    }
+}
+
+crate::impl_kind!(Task);
