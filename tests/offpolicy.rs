@@ -283,7 +283,8 @@ fn smoke_every_algorithm_with_every_net() {
     let scen = root().join("scenarios/ci-smoke-walker2d.yaml");
     let metric = [("dsac", "sigma_bar1"), ("sac", "alpha"), ("td3", "q_mean")];
     for (algo, col) in metric {
-        for net in ["mlp", "smode", "lipsnet", "ltc"] {
+        for &kind in <smode::nets::NetKind as smode::kind::Kind>::all() {
+            let net = kind.as_str();
             let name = format!("{algo}-{net}");
             train(
                 &[
@@ -312,7 +313,7 @@ fn smoke_every_algorithm_with_every_net() {
             assert!(num(&rows[1], col).is_finite(), "{name}: {col}");
             assert!(num(&rows[1], "eval_tar").is_finite(), "{name}");
             // Nets with an ODE state also log the memoryless evaluation; the others do not.
-            let stateful = net == "smode" || net == "ltc";
+            let stateful = kind.has_ode_state();
             assert_eq!(
                 header.iter().any(|h| h == "eval_tar_stateless"),
                 stateful,

@@ -10,6 +10,7 @@ use crate::envs::mujoco::Task;
 use crate::envs::vehicle::RefPath;
 use crate::envs::{EnvConfig, EnvKind, NoiseKind};
 use crate::kind::Kind;
+use crate::nets::NetKind;
 use crate::scenario::Scenario;
 use crate::{Error, Result};
 
@@ -95,12 +96,10 @@ impl What {
                 ),
             ],
             // Table 1's order: MLP, SmODE, LipsNet, LTC (MPC is the grid's `mpc_baseline`).
-            What::Nets => vec![
-                ("mlp", vec![("net", "mlp")]),
-                ("smode", vec![("net", "smode")]),
-                ("lipsnet", vec![("net", "lipsnet")]),
-                ("ltc", vec![("net", "ltc")]),
-            ],
+            What::Nets => [NetKind::Mlp, NetKind::Smode, NetKind::LipsNet, NetKind::Ltc]
+                .into_iter()
+                .map(|n| (n.as_str(), vec![("net", n.as_str())]))
+                .collect(),
         }
     }
 

@@ -45,6 +45,10 @@ impl Kind for AlgoKind {
     const WHAT: &'static str = "algo";
 
     fn all() -> &'static [AlgoKind] {
+        // No wildcard: a new variant fails to compile here until it is listed below too.
+        match AlgoKind::Infadp {
+            AlgoKind::Infadp | AlgoKind::Dsac | AlgoKind::Sac | AlgoKind::Td3 => {}
+        }
         &[AlgoKind::Infadp, AlgoKind::Dsac, AlgoKind::Sac, AlgoKind::Td3]
     }
 

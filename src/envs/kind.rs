@@ -44,6 +44,12 @@ impl Kind for EnvKind {
     const WHAT: &'static str = "env";
 
     fn all() -> &'static [EnvKind] {
+        // No wildcard: a new kind of task fails to compile here until it is listed below too
+        // (a new MuJoCo task joins `Task::ALL`, checked by `every_mujoco_task_is_an_env`).
+        match EnvKind::Lqr {
+            EnvKind::Lqr | EnvKind::Vehicle(RefPath::DoubleLaneChange | RefPath::Sine) => {}
+            EnvKind::Mujoco(_) => {}
+        }
         &[
             EnvKind::Lqr,
             EnvKind::Mujoco(Task::Walker2d),

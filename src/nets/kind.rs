@@ -28,6 +28,10 @@ impl Kind for NetKind {
     const WHAT: &'static str = "net";
 
     fn all() -> &'static [NetKind] {
+        // No wildcard: a new variant fails to compile here until it is listed below too.
+        match NetKind::Mlp {
+            NetKind::Mlp | NetKind::LipsNet | NetKind::Ltc | NetKind::Smode => {}
+        }
         &[NetKind::Mlp, NetKind::LipsNet, NetKind::Ltc, NetKind::Smode]
     }
 
