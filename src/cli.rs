@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
-use smode::ablation::What;
+use smode::ablation::{Launcher, What};
 use smode::algos::AlgoKind;
 use smode::envs::mujoco::Task;
 use smode::envs::{EnvKind, NoiseKind};
@@ -97,6 +97,26 @@ pub struct AblateArgs {
     /// Evaluation episodes per run (overrides the grid file).
     #[arg(long)]
     pub eval_episodes: Option<usize>,
+    /// Where the cells run: here (`local`, `--jobs` at a time) or as a Slurm array job
+    /// (`slurm`: writes plan.json and an sbatch script into the grid's directory and submits
+    /// the unfinished cells). Default: local, or, for a grid directory submitted to Slurm,
+    /// collect the finished cells without running any (docs/cluster.md).
+    #[arg(long, value_parser = KindParser::<Launcher>::new())]
+    pub launcher: Option<Launcher>,
+    /// Slurm: at most this many cells at once (the array's `%MAX`).
+    #[arg(long, default_value_t = 16)]
+    pub max_parallel: usize,
+    /// Slurm: an extra sbatch option, e.g. --slurm-opt=--partition=cpu (repeatable; the grid
+    /// file's `slurm:` list comes first).
+    #[arg(long = "slurm-opt", value_name = "OPT", allow_hyphen_values = true)]
+    pub slurm_opt: Vec<String>,
+    /// Slurm: seconds of SIGTERM warning before a time limit or preemption kills a cell; the
+    /// cell checkpoints and a requeued or resubmitted cell continues from there.
+    #[arg(long, default_value_t = 120)]
+    pub slurm_warning: u64,
+    /// Run only cell I of the grid's plan (what each Slurm array task runs).
+    #[arg(long, value_name = "I")]
+    pub cell: Option<usize>,
 }
 
 #[derive(Args, Debug)]

@@ -11,6 +11,7 @@ use crate::envs::vehicle::RefPath;
 use crate::envs::{EnvConfig, EnvKind, NoiseKind};
 use crate::kind::Kind;
 use crate::nets::NetKind;
+use crate::rundir::CONFIG_FILE;
 use crate::scenario::Scenario;
 use crate::{Error, Result};
 
@@ -146,6 +147,10 @@ pub struct AblationConfig {
     pub mpc_baseline: bool,
     /// Scenario values applied to every run (`key.path: value`).
     pub set: std::collections::BTreeMap<String, Value>,
+    /// Extra sbatch options for `--launcher slurm` (`--partition=cpu`, `--time=08:00:00`, ...),
+    /// before the command line's `--slurm-opt`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub slurm: Vec<String>,
 }
 
 impl Default for AblationConfig {
@@ -161,6 +166,7 @@ impl Default for AblationConfig {
             eval_episodes: 20,
             mpc_baseline: false,
             set: Default::default(),
+            slurm: Vec::new(),
         }
     }
 }
@@ -321,6 +327,28 @@ impl Grid {
         Ok(Grid { cfg, what, origin, jobs, out })
     }
 
+    /// Runs already in the grid's directory must be of this grid: a run whose `config.yaml`
+    /// differs from the planned one was made by another grid (other steps, settings or
+    /// protocol), and its result must not be mixed into this one.
+    pub fn check_directory(&self) -> Result<()> {
+        for job in &self.jobs {
+            let path = job.dir.join(CONFIG_FILE);
+            let Ok(text) = std::fs::read_to_string(&path) else {
+                continue;
+            };
+            let planned = job.scenario.to_yaml();
+            if text != planned {
+                let key = first_changed_line(&text, &planned);
+                return Err(Error::config(format!(
+                    "{} was made by a different grid ({key}); use another --out, or remove {} to redo it",
+                    path.display(),
+                    job.dir.display()
+                )));
+            }
+        }
+        Ok(())
+    }
+
     /// The task settings every run shares (`set:` applies to all), which MPC is evaluated on.
     pub fn env_config(&self) -> EnvConfig {
         self.jobs
@@ -346,6 +374,20 @@ impl GridRequest {
         }
         if let Some(e) = self.eval_episodes {
             cfg.eval_episodes = e;
+        }
+    }
+}
+
+/// The first line where two YAML texts differ, as `was → now`.
+fn first_changed_line(was: &str, now: &str) -> String {
+    let mut a = was.lines();
+    let mut b = now.lines();
+    loop {
+        match (a.next(), b.next()) {
+            (Some(x), Some(y)) if x == y => continue,
+            (x, y) => {
+                return format!("{} → {}", x.unwrap_or("(end)").trim(), y.unwrap_or("(end)").trim());
+            }
         }
     }
 }

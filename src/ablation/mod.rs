@@ -3,12 +3,15 @@
 //! figure. Each finished run leaves `result.csv` in its directory, so an interrupted ablation
 //! resumes without redoing finished runs.
 //!
-//! [`grid`] defines grids and plans their runs, [`run`] runs them, [`report`] summarises them.
+//! [`grid`] defines grids and plans their runs, [`run`] runs them here and [`slurm`] on a
+//! cluster, [`report`] summarises them.
 
 pub mod grid;
 pub mod report;
 pub mod run;
+pub mod slurm;
 
 pub use grid::{AblationConfig, Grid, GridRequest, Job, What, plan};
-pub use report::{Cell, figure, report_md, results_csv, summarise, summary_md, write_outputs};
+pub use report::{Cell, figure, report_md, results_csv, summarise, summary_md, write_outputs, missing_md};
+pub use slurm::Launcher;
 pub use run::{MPC, RunResult, mpc_baseline, run_all, run_job, run_seconds};

@@ -177,18 +177,33 @@ pub fn figure(
 }
 
 
-/// Everything a finished grid writes into `out`: `ablation.csv`, `summary.md` (returned) and
-/// `ablation.png`.
+/// Everything a grid writes into `out` from its finished runs: `ablation.csv`, `summary.md`
+/// (returned; `note` appended, e.g. the cells a partial grid is missing) and `ablation.png`.
 pub fn write_outputs(
     out: &Path,
     results: &[RunResult],
     cfg: &AblationConfig,
     mpc: Option<&Cell>,
+    note: &str,
 ) -> Result<String> {
     let cells = summarise(results);
     write_atomic(&out.join("ablation.csv"), results_csv(results).as_bytes())?;
-    let summary = report_md(&cells, cfg.noise_kind, mpc);
+    let summary = report_md(&cells, cfg.noise_kind, mpc) + note;
     write_atomic(&out.join("summary.md"), summary.as_bytes())?;
     figure(&out.join("ablation.png"), &cells, mpc, cfg.env, cfg.noise_kind)?;
     Ok(summary)
+}
+
+/// The cells a partial grid is missing, for `summary.md` and the terminal: each one's run
+/// directory and, for a Slurm grid, the log of its latest attempt.
+pub fn missing_md(missing: &[(usize, &Path, Option<std::path::PathBuf>)], total: usize) -> String {
+    let mut s = format!(
+        "\n**Partial: {} of {total} cells have no result yet** (the table above is over the others).\n\n| cell | run directory | Slurm log |\n|---|---|---|\n",
+        missing.len()
+    );
+    for (i, dir, log) in missing {
+        let log = log.as_ref().map(|l| l.display().to_string()).unwrap_or_else(|| "-".into());
+        s.push_str(&format!("| {i} | {} | {log} |\n", dir.display()));
+    }
+    s
 }

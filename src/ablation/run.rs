@@ -6,15 +6,11 @@ use std::path::Path;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
-use rand::SeedableRng;
-use rand_chacha::ChaCha12Rng;
-
 use super::grid::{AblationConfig, Job};
 use crate::control::mpc::{MpcConfig, evaluate_mpc};
-use crate::envs::{EnvConfig, NoisyEnv};
+use crate::envs::EnvConfig;
 use crate::metrics::evaluate;
-use crate::params::sub_seed;
-use crate::rundir::{CONFIG_FILE, write_atomic};
+use crate::rundir::{CHECKPOINT_DIR, CONFIG_FILE, write_atomic};
 use crate::{Error, Result};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -28,7 +24,8 @@ pub struct RunResult {
 
 const RESULT_FILE: &str = "result.csv";
 
-fn read_result(job: &Job) -> Option<RunResult> {
+/// The finished run's result, if it has one.
+pub fn read_result(job: &Job) -> Option<RunResult> {
     let text = std::fs::read_to_string(job.dir.join(RESULT_FILE)).ok()?;
     let line = text.lines().nth(1)?;
     let f: Vec<&str> = line.split(',').collect();
@@ -63,46 +60,68 @@ pub fn run_seconds(jobs: &[Job]) -> (f64, usize) {
     (total, n)
 }
 
-/// Train and evaluate one run (its directory is started afresh if an earlier attempt died).
-/// With `stop` set mid-run, training stops after its current step and this returns
-/// [`Error::Interrupted`]; the run has no `result.csv`, so the next invocation redoes it.
+/// How a run's directory stands before it is (re)started.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Start {
+    /// Nothing usable: train from step 0.
+    Fresh,
+    /// An interrupted run of this very scenario: continue from its checkpoint at this step.
+    Resume(u64),
+    /// Training finished but the evaluation did not: evaluate only.
+    Trained,
+}
+
+/// Whether `job`'s directory holds an interrupted run of the same scenario to continue: its
+/// `config.yaml` is the planned one and its last checkpoint carries the replay buffer, so the
+/// continued run is bit-identical to an uninterrupted one.
+pub fn start_of(job: &Job) -> Start {
+    let same_config = std::fs::read_to_string(job.dir.join(CONFIG_FILE))
+        .is_ok_and(|t| t == job.scenario.to_yaml());
+    let last = job.dir.join(CHECKPOINT_DIR).join("last.safetensors");
+    let Some(step) = same_config
+        .then(|| crate::checkpoint::verify(&last).ok())
+        .flatten()
+        .and_then(|m| m.get("step").and_then(|s| s.parse::<u64>().ok()))
+    else {
+        return Start::Fresh;
+    };
+    let replay = job.dir.join(CHECKPOINT_DIR).join(format!("replay-{step}.safetensors"));
+    if step >= job.scenario.steps {
+        Start::Trained
+    } else if replay.is_file() {
+        Start::Resume(step)
+    } else {
+        Start::Fresh
+    }
+}
+
+/// Train and evaluate one run, continuing an interrupted attempt where [`start_of`] finds one
+/// and starting afresh otherwise. The replay buffer is saved with every checkpoint (a grid's
+/// runs checkpoint only at the end, and on SIGTERM), so any interrupted run can continue. With
+/// `stop` set mid-run, training stops after its current step, writes its checkpoint, and this
+/// returns [`Error::Interrupted`]; the run has no `result.csv` yet.
 pub fn run_job(
     job: &Job,
     eval_episodes: usize,
     stop: Option<Arc<AtomicBool>>,
 ) -> Result<RunResult> {
     let start = std::time::Instant::now();
-    if job.dir.exists() {
-        std::fs::remove_dir_all(&job.dir).map_err(|source| Error::Write {
-            path: job.dir.clone(),
-            source,
-        })?;
+    let from = start_of(job);
+    if from == Start::Fresh {
+        fresh_dir(job)?;
     }
-    std::fs::create_dir_all(&job.dir).map_err(|source| Error::Write {
-        path: job.dir.clone(),
-        source,
-    })?;
-    write_atomic(
-        &job.dir.join(CONFIG_FILE),
-        job.scenario.to_yaml().as_bytes(),
-    )?;
-    let opts = crate::trainer::TrainOptions {
-        quiet: true,
-        stop,
-        ..Default::default()
-    };
-    crate::trainer::train_with(&job.scenario, &job.dir, &opts)?;
+    if from != Start::Trained {
+        let opts = crate::trainer::TrainOptions {
+            quiet: true,
+            resume: matches!(from, Start::Resume(_)),
+            save_buffer: true,
+            stop,
+        };
+        crate::trainer::train_with(&job.scenario, &job.dir, &opts)?;
+    }
     let run = crate::trained::load_run(&job.dir, "last")?;
     let sc = &job.scenario;
-    let noise = sc.noise.clone();
-    let inner = crate::envs::make_env(sc.env, &sc.env_config)?;
-    let mut env = NoisyEnv::new(
-        inner,
-        noise,
-        sub_seed(sc.seed, crate::params::SEED_EVAL_NOISE),
-    );
-    let mut rng =
-        ChaCha12Rng::seed_from_u64(sub_seed(sc.seed, crate::params::SEED_EVAL_ENV));
+    let (mut env, mut rng, _) = run.eval_env(sc.noise.clone(), sc.seed)?;
     let ev = evaluate(run.actor.as_ref(), &mut env, eval_episodes, &mut rng)?;
     let r = RunResult {
         variant: job.variant.clone(),
@@ -124,6 +143,21 @@ pub fn run_job(
     );
     write_atomic(&job.dir.join(RESULT_FILE), text.as_bytes())?;
     Ok(r)
+}
+
+/// An empty run directory holding the planned `config.yaml`.
+fn fresh_dir(job: &Job) -> Result<()> {
+    if job.dir.exists() {
+        std::fs::remove_dir_all(&job.dir).map_err(|source| Error::Write {
+            path: job.dir.clone(),
+            source,
+        })?;
+    }
+    std::fs::create_dir_all(&job.dir).map_err(|source| Error::Write {
+        path: job.dir.clone(),
+        source,
+    })?;
+    write_atomic(&job.dir.join(CONFIG_FILE), job.scenario.to_yaml().as_bytes())
 }
 
 /// Run every job not finished yet on `jobs` worker threads; `tick(done, total)` reports progress.

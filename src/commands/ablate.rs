@@ -2,7 +2,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 
-use smode::ablation::{self, Grid, GridRequest};
+use smode::ablation::{self, Grid, GridRequest, Launcher, slurm};
 use smode::rundir::write_atomic;
 
 use crate::cli::{AblateArgs, Cli};
@@ -27,6 +27,15 @@ pub fn run(cli: &Cli, a: &AblateArgs) -> Result<()> {
         bail!("--jobs must be between 1 and 1024 (got {jobs_n})");
     }
     let grid = Grid::resolve(&req, &cli.runs_dir())?;
+    grid.check_directory()?;
+    if let Some(i) = a.cell {
+        return run_cell(cli, &grid, i);
+    }
+    match a.launcher {
+        Some(Launcher::Slurm) => return submit(a, &grid),
+        None if slurm::was_submitted(&grid.out) => return collect(&grid),
+        Some(Launcher::Local) | None => {}
+    }
     let (cfg, what, jobs, out) = (&grid.cfg, grid.what, &grid.jobs, &grid.out);
     let env = cfg.env;
     std::fs::create_dir_all(&out)
@@ -60,7 +69,7 @@ pub fn run(cli: &Cli, a: &AblateArgs) -> Result<()> {
             return Err(e.into());
         }
     };
-    let summary = ablation::write_outputs(out, &results, cfg, mpc.as_ref())?;
+    let summary = ablation::write_outputs(out, &results, cfg, mpc.as_ref(), "")?;
     let wall = start.elapsed().as_secs_f64();
     progress.lock().expect("lock").finish("");
     print!("{summary}");
@@ -100,4 +109,116 @@ fn mpc_baseline(cli: &Cli, grid: &Grid, jobs_n: usize) -> Result<Option<ablation
     let r = ablation::mpc_baseline(cfg, &grid.env_config(), &grid.out, jobs_n)?;
     write_atomic(&grid.out.join("mpc.csv"), ablation::results_csv(&r).as_bytes())?;
     Ok(ablation::summarise(&r).into_iter().next())
+}
+
+/// `--cell I`: one cell of the plan, as a Slurm array task runs it (continuing its checkpoint
+/// if an earlier attempt was stopped).
+fn run_cell(cli: &Cli, grid: &Grid, index: usize) -> Result<()> {
+    let job = slurm::cell(grid, index)?;
+    slurm::Plan::of(grid).check(&grid.out)?;
+    if let Some(r) = ablation::run::read_result(job) {
+        println!("cell {index}: already finished (TAR {:.3}) in {}", r.tar, job.dir.display());
+        return Ok(());
+    }
+    match ablation::run::start_of(job) {
+        ablation::run::Start::Resume(step) => {
+            println!("cell {index}: resuming from step {step} in {}", job.dir.display())
+        }
+        ablation::run::Start::Trained => println!("cell {index}: trained; evaluating"),
+        ablation::run::Start::Fresh => println!("cell {index}: starting in {}", job.dir.display()),
+    }
+    let stop = super::signal::stop_on_signal(cli.quiet, "stopping the cell after this step")?;
+    let r = ablation::run_job(job, grid.cfg.eval_episodes, Some(stop))?;
+    println!(
+        "cell {index}: {} noise {} seed {}  TAR {:.3}  fluctuation {:.5} -> {}",
+        r.variant, r.level, r.seed, r.tar, r.fluctuation, job.dir.display()
+    );
+    Ok(())
+}
+
+/// `--launcher slurm`: submit the cells that are neither finished nor queued.
+fn submit(a: &AblateArgs, grid: &Grid) -> Result<()> {
+    slurm::sbatch_available()?;
+    if a.max_parallel == 0 {
+        bail!("--max-parallel must be at least 1");
+    }
+    let cells = slurm::to_submit(grid)?;
+    let collect = collect_command();
+    if cells.is_empty() {
+        println!("every cell of {} is finished or queued; collect with: {collect}", grid.out.display());
+        return Ok(());
+    }
+    std::fs::create_dir_all(&grid.out)
+        .with_context(|| format!("cannot create {}; pass a writable --out", grid.out.display()))?;
+    write_atomic(&grid.out.join("grid.yaml"), serde_yaml_ng::to_string(&grid.cfg)?.as_bytes())?;
+    slurm::Plan::of(grid).write(&grid.out)?;
+    let how = slurm::Submit {
+        max_parallel: a.max_parallel,
+        options: grid.cfg.slurm.iter().chain(&a.slurm_opt).cloned().collect(),
+        signal_s: a.slurm_warning,
+        command: cell_command()?,
+        chdir: std::env::current_dir().context("cannot read the working directory")?,
+    };
+    let s = slurm::submit(grid, &cells, &how)?;
+    println!(
+        "submitted {} of {} cells of {} as Slurm job {} ({}); follow with: squeue -j {}; collect with: {collect}",
+        cells.len(),
+        grid.jobs.len(),
+        grid.out.display(),
+        s.job_id,
+        s.script.display(),
+        s.job_id
+    );
+    Ok(())
+}
+
+/// The plain command on a grid submitted to Slurm: the summary of the finished cells, and the
+/// missing ones with their logs.
+fn collect(grid: &Grid) -> Result<()> {
+    let results: Vec<_> = grid.jobs.iter().filter_map(ablation::run::read_result).collect();
+    let missing: Vec<_> = (0..grid.jobs.len())
+        .filter(|&i| ablation::run::read_result(&grid.jobs[i]).is_none())
+        .map(|i| (i, grid.jobs[i].dir.as_path(), slurm::log_of(&grid.out, i)))
+        .collect();
+    let note = if missing.is_empty() {
+        String::new()
+    } else {
+        ablation::missing_md(&missing, grid.jobs.len())
+    };
+    // The MPC baseline is not a cell: a Slurm grid is summarised without it.
+    let summary = ablation::write_outputs(&grid.out, &results, &grid.cfg, None, &note)?;
+    print!("{summary}");
+    println!(
+        "collected {} of {} cells of the Slurm grid {}",
+        results.len(),
+        grid.jobs.len(),
+        grid.out.display()
+    );
+    Ok(())
+}
+
+/// This invocation's command line without the launcher's own flags: what each array task runs,
+/// with `--cell` appended.
+fn cell_command() -> Result<Vec<String>> {
+    let exe = std::env::current_exe().context("cannot find the smode binary's path")?;
+    let mut out = vec![exe.display().to_string()];
+    let mut args = std::env::args().skip(1);
+    while let Some(arg) = args.next() {
+        let flag = arg.split('=').next().unwrap_or("");
+        if matches!(flag, "--launcher" | "--max-parallel" | "--slurm-opt" | "--slurm-warning" | "--jobs") {
+            if !arg.contains('=') {
+                args.next();
+            }
+            continue;
+        }
+        out.push(arg);
+    }
+    Ok(out)
+}
+
+/// The command that collects the grid: this one without the launcher's flags.
+fn collect_command() -> String {
+    let mut args = vec!["smode".to_string()];
+    args.extend(cell_command().unwrap_or_default().into_iter().skip(1));
+    args.join(" ")
 }
