@@ -47,7 +47,7 @@ pub enum Error {
         run: PathBuf,
     },
     /// SIGINT or SIGTERM during `smode ablate`: finished runs keep their results, runs in
-    /// progress are redone from scratch by the next invocation.
+    /// progress continue from the checkpoint they wrote when the next invocation runs them.
     #[error(
         "interrupted with {done} of {total} runs finished (kept in {}); run the same command again to continue",
         out.display()
