@@ -1,0 +1,143 @@
+//! `gelu`: the exact (erf) GELU y = x·Φ(x) with its derivative Φ(x) + x·φ(x). candle evaluates
+//! it with scalar libm `erf` per element and its backward as ~12 separate ops; for the
+//! [256, 256, 256] critics of DSAC-T that was about 45% of an update (docs/performance.md). Here
+//! forward and backward are each one loop over a contiguous slice, written branch-free so that
+//! LLVM vectorises it (built for AVX-512 / AVX2 and picked at run time).
+//!
+//! y = x·Φ(x) is GELU's definition (Hendrycks & Gimpel, 2016); here it is `Activation::Gelu`,
+//! used in the MLP trunks, critics and input modules (docs/networks.md).
+
+use candle_core::{CpuStorage, CustomOp1, CustomOp2, DType, Layout, Result, Shape, Tensor};
+
+use super::shared::{contiguous, exp_f32, multiversion};
+
+/// Φ(x) and φ(x) = e^{−x²/2}/√(2π) of the standard normal, f32. Φ from erf by Abramowitz &
+/// Stegun 7.1.26 (|error| ≤ 1.5e-7 in erf): erf(z) = 1 − t·P(t)·e^{−z²}, t = 1/(1 + p·z), z ≥ 0,
+/// with z = |x|/√2, so e^{−z²} is φ's exponential too and one exp serves both.
+#[inline(always)]
+#[allow(clippy::excessive_precision)] // the published coefficients, as printed
+fn normal_cdf_pdf_f32(x: f32) -> (f32, f32) {
+    const P: f32 = 0.327_591_1;
+    const A1: f32 = 0.254_829_592;
+    const A2: f32 = -0.284_496_736;
+    const A3: f32 = 1.421_413_741;
+    const A4: f32 = -1.453_152_027;
+    const A5: f32 = 1.061_405_429;
+    const INV_SQRT_2PI: f32 = 0.398_942_28;
+    let z = x.abs() * std::f32::consts::FRAC_1_SQRT_2;
+    let t = 1.0 / (1.0 + P * z);
+    let poly = t * (A1 + t * (A2 + t * (A3 + t * (A4 + t * A5))));
+    let e = exp_f32(-z * z);
+    // q = (1 − erf(z))/2 = Φ(−|x|)
+    let q = 0.5 * poly * e;
+    let cdf = if x < 0.0 { q } else { 1.0 - q };
+    (cdf, e * INV_SQRT_2PI)
+}
+
+multiversion! {
+    /// y = x·Φ(x)
+    fn gelu_fwd_f32(x: &[f32], y: &mut [f32]) {
+        for (o, &v) in y.iter_mut().zip(x) {
+            *o = v * normal_cdf_pdf_f32(v).0;
+        }
+    }
+}
+
+multiversion! {
+    /// dx = g·(Φ(x) + x·φ(x))
+    fn gelu_bwd_f32(x: &[f32], g: &[f32], dx: &mut [f32]) {
+        for ((o, &v), &gv) in dx.iter_mut().zip(x).zip(g) {
+            let (cdf, pdf) = normal_cdf_pdf_f32(v);
+            *o = gv * (cdf + v * pdf);
+        }
+    }
+}
+
+// f64 (gradient checks): exact libm erf, no approximation, so finite differences see the same
+// function the backward differentiates.
+fn normal_cdf_pdf_f64(x: f64) -> (f64, f64) {
+    let cdf = 0.5 * (1.0 + candle_core::cpu::erf::erf_f64(x * std::f64::consts::FRAC_1_SQRT_2));
+    let pdf = (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt();
+    (cdf, pdf)
+}
+
+/// Exact GELU x·Φ(x) as one fused op with a one-pass backward; same values as candle's
+/// `gelu_erf` (to ~2e-7 in f32, exactly the libm form in f64). Other dtypes use `gelu_erf`.
+pub fn gelu(x: &Tensor) -> Result<Tensor> {
+    match x.dtype() {
+        DType::F32 | DType::F64 if x.device().is_cpu() => x.contiguous()?.apply_op1(Gelu),
+        _ => x.gelu_erf(),
+    }
+}
+
+struct Gelu;
+struct GeluGrad;
+
+impl CustomOp1 for Gelu {
+    fn name(&self) -> &'static str {
+        "gelu-fused"
+    }
+
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
+        let out = match s {
+            CpuStorage::F32(x) => {
+                let x = contiguous(x, l, "gelu")?;
+                let mut y = vec![0f32; x.len()];
+                gelu_fwd_f32(x, &mut y);
+                CpuStorage::F32(y)
+            }
+            CpuStorage::F64(x) => CpuStorage::F64(
+                contiguous(x, l, "gelu")?
+                    .iter()
+                    .map(|&v| v * normal_cdf_pdf_f64(v).0)
+                    .collect(),
+            ),
+            _ => candle_core::bail!("gelu: f32 or f64 only"),
+        };
+        Ok((out, l.shape().clone()))
+    }
+
+    fn bwd(&self, arg: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {
+        Ok(Some(arg.apply_op2_no_bwd(&grad.contiguous()?, &GeluGrad)?))
+    }
+}
+
+impl CustomOp2 for GeluGrad {
+    fn name(&self) -> &'static str {
+        "gelu-fused-grad"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        if l1.shape() != l2.shape() {
+            candle_core::bail!("gelu grad: shapes {:?} and {:?}", l1.shape(), l2.shape());
+        }
+        let out = match (s1, s2) {
+            (CpuStorage::F32(x), CpuStorage::F32(g)) => {
+                let (x, g) = (contiguous(x, l1, "gelu")?, contiguous(g, l2, "gelu")?);
+                let mut dx = vec![0f32; x.len()];
+                gelu_bwd_f32(x, g, &mut dx);
+                CpuStorage::F32(dx)
+            }
+            (CpuStorage::F64(x), CpuStorage::F64(g)) => {
+                let (x, g) = (contiguous(x, l1, "gelu")?, contiguous(g, l2, "gelu")?);
+                CpuStorage::F64(
+                    x.iter()
+                        .zip(g)
+                        .map(|(&v, &gv)| {
+                            let (cdf, pdf) = normal_cdf_pdf_f64(v);
+                            gv * (cdf + v * pdf)
+                        })
+                        .collect(),
+                )
+            }
+            _ => candle_core::bail!("gelu: f32 or f64 of one dtype"),
+        };
+        Ok((out, l1.shape().clone()))
+    }
+}
