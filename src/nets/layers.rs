@@ -44,7 +44,7 @@ impl Activation {
     pub fn apply(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         match self {
             // The fused kernel: one vectorised pass each way instead of scalar erf forward and a
-            // dozen ops backward (src/nets/kernels.rs).
+            // dozen ops backward (src/nets/kernels/).
             Activation::Gelu if super::kernels::fused_enabled() => super::kernels::gelu(x),
             _ => self.apply_plain(x),
         }
