@@ -6,7 +6,7 @@ use clap::{Args, Parser, Subcommand};
 use smode::ablation::{Launcher, What};
 use smode::algos::AlgoKind;
 use smode::envs::mujoco::Task;
-use smode::envs::{EnvKind, NoiseKind};
+use smode::envs::{EnvKind, LevelArg, NoiseKind};
 use smode::kind::KindParser;
 use smode::nets::NetKind;
 
@@ -85,9 +85,10 @@ pub struct AblateArgs {
     /// Seeds per cell (overrides the grid file).
     #[arg(long)]
     pub seeds: Option<u64>,
-    /// Noise levels, comma-separated (overrides the grid file).
-    #[arg(long, value_delimiter = ',')]
-    pub levels: Option<Vec<f64>>,
+    /// Noise levels, comma-separated: numbers, or level1/level2 (each run's task's own levels;
+    /// overrides the grid file).
+    #[arg(long, value_delimiter = ',', value_parser = grid_level, allow_negative_numbers = true)]
+    pub levels: Option<Vec<LevelArg>>,
     /// Only these variants, comma-separated, e.g. mlp,smode (overrides the grid file).
     #[arg(long, value_delimiter = ',')]
     pub variants: Option<Vec<String>>,
@@ -237,6 +238,15 @@ pub struct EvalArgs {
     /// Task for --controller (one with a model: lqr, vehicle-dlc, vehicle-sine).
     #[arg(long, value_parser = KindParser::<EnvKind>::new())]
     pub env: Option<EnvKind>,
+}
+
+/// A grid level as typed: a name, or any number (the grid's validation rejects a negative or
+/// non-finite one, blaming the command line, as it does the grid file's).
+fn grid_level(s: &str) -> Result<LevelArg, String> {
+    match s.trim().parse::<f64>() {
+        Ok(x) => Ok(LevelArg::Value(x)),
+        Err(_) => LevelArg::parse(s),
+    }
 }
 
 impl Cli {

@@ -8,7 +8,7 @@ use serde_yaml_ng::Value;
 
 use crate::envs::mujoco::Task;
 use crate::envs::vehicle::RefPath;
-use crate::envs::{EnvConfig, EnvKind, NoiseKind};
+use crate::envs::{EnvConfig, EnvKind, LevelArg, NoiseKind};
 use crate::kind::Kind;
 use crate::nets::NetKind;
 use crate::rundir::CONFIG_FILE;
@@ -24,13 +24,21 @@ pub enum What {
     SpectralNorm,
     /// Paper §4.2, Table 1: the four policy networks, each trained with the task's algorithm.
     Nets,
+    /// Paper §4.3, Table 3: the four networks on every MuJoCo task, DSAC-T, each task's two
+    /// noise levels.
+    Table3,
+    /// Paper App. E, Table 7: the four networks with TD3 on Walker2d and Ant.
+    Td3,
 }
 
 impl Kind for What {
     const WHAT: &'static str = "ablation";
 
     fn all() -> &'static [What] {
-        &[What::Regularisers, What::SpectralNorm, What::Nets]
+        match What::Nets {
+            What::Regularisers | What::SpectralNorm | What::Nets | What::Table3 | What::Td3 => {}
+        }
+        &[What::Regularisers, What::SpectralNorm, What::Nets, What::Table3, What::Td3]
     }
 
     /// The `--what` name (also the output directory's suffix).
@@ -39,13 +47,15 @@ impl Kind for What {
             What::Regularisers => "regularisers",
             What::SpectralNorm => "spectral-norm",
             What::Nets => "nets",
+            What::Table3 => "table3",
+            What::Td3 => "td3",
         }
     }
 
     fn aliases(self) -> &'static [&'static str] {
         match self {
             What::Regularisers => &["regularizers"],
-            What::SpectralNorm | What::Nets => &[],
+            What::SpectralNorm | What::Nets | What::Table3 | What::Td3 => &[],
         }
     }
 }
@@ -72,56 +82,96 @@ impl What {
             }
             // Paper §4.2 / Table 1: the four networks on the double lane change.
             (EnvKind::Vehicle(RefPath::DoubleLaneChange), What::Nets) => file!("table1-vehicle.yaml"),
+            // Grids over several tasks: the same file whatever `--env`.
+            (_, What::Table3) => file!("table3-mujoco.yaml"),
+            (_, What::Td3) => file!("table7-td3.yaml"),
             _ => None,
         }
     }
 
-    /// (variant name, scenario overrides) for each arm. Every run starts as SmODE (`plan`), so
-    /// an arm that changes the network says so with `net`.
-    pub fn variants(&self) -> Vec<(&'static str, Vec<(&'static str, &'static str)>)> {
+    /// Whether the grid's arms are on several tasks (each arm sets `env`): its built-in grid
+    /// does not depend on `--env`, and its directory is `ablation-<what>`.
+    pub fn spans_tasks(self) -> bool {
+        match self {
+            What::Table3 | What::Td3 => true,
+            What::Regularisers | What::SpectralNorm | What::Nets => false,
+        }
+    }
+
+    /// Each arm's name and scenario overrides. Every run starts as SmODE (`plan`), so an arm
+    /// that changes the network says so with `net`.
+    pub fn variants(&self) -> Vec<Arm> {
+        let arm = |name: &str, sets: &[(&'static str, &str)]| Arm {
+            name: name.to_string(),
+            sets: sets.iter().map(|(k, v)| (*k, v.to_string())).collect(),
+        };
         match self {
             What::Regularisers => vec![
-                ("smode", vec![]),
-                ("no-time-constant", vec![("nets.smode.lambda1", "0")]),
-                ("no-state-bound", vec![("nets.smode.lambda2", "0")]),
-                (
-                    "baseline",
-                    vec![("nets.smode.lambda1", "0"), ("nets.smode.lambda2", "0")],
-                ),
+                arm("smode", &[]),
+                arm("no-time-constant", &[("nets.smode.lambda1", "0")]),
+                arm("no-state-bound", &[("nets.smode.lambda2", "0")]),
+                arm("baseline", &[("nets.smode.lambda1", "0"), ("nets.smode.lambda2", "0")]),
             ],
             What::SpectralNorm => vec![
-                ("smode", vec![]),
-                (
-                    "no-spectral-norm",
-                    vec![("nets.smode.spectral_norm", "false")],
-                ),
+                arm("smode", &[]),
+                arm("no-spectral-norm", &[("nets.smode.spectral_norm", "false")]),
             ],
             // Table 1's order: MLP, SmODE, LipsNet, LTC (MPC is the grid's `mpc_baseline`).
-            What::Nets => [NetKind::Mlp, NetKind::Smode, NetKind::LipsNet, NetKind::Ltc]
-                .into_iter()
-                .map(|n| (n.as_str(), vec![("net", n.as_str())]))
-                .collect(),
+            What::Nets => PAPER_NETS.iter().map(|n| arm(n.as_str(), &[("net", n.as_str())])).collect(),
+            // Paper Table 3: every MuJoCo task with the paper's settings (its built-in
+            // scenario), the four networks, DSAC-T.
+            What::Table3 => tasks_x_nets(&[
+                Task::Humanoid,
+                Task::Pusher,
+                Task::Hopper,
+                Task::Reacher,
+                Task::Walker2d,
+                Task::Ant,
+                Task::InvertedDoublePendulum,
+            ], &[]),
+            // Paper Table 7: TD3 on Walker2d and Ant, the four networks.
+            What::Td3 => tasks_x_nets(&[Task::Walker2d, Task::Ant], &[("algo", "td3")]),
         }
     }
 
     /// The arms named in `names` (all of them when empty), in the grid's order.
-    pub fn select(
-        &self,
-        names: &[String],
-    ) -> std::result::Result<Vec<(&'static str, Vec<(&'static str, &'static str)>)>, String> {
+    pub fn select(&self, names: &[String]) -> std::result::Result<Vec<Arm>, String> {
         let all = self.variants();
-        if let Some(bad) = names.iter().find(|n| !all.iter().any(|(v, _)| v == n)) {
+        if let Some(bad) = names.iter().find(|n| !all.iter().any(|a| &a.name == *n)) {
             return Err(format!(
                 "variants: '{bad}' is not a variant of --what {} (valid: {})",
                 self.as_str(),
-                all.iter().map(|(v, _)| *v).collect::<Vec<_>>().join(", ")
+                all.iter().map(|a| a.name.as_str()).collect::<Vec<_>>().join(", ")
             ));
         }
         Ok(all
             .into_iter()
-            .filter(|(v, _)| names.is_empty() || names.iter().any(|n| n == v))
+            .filter(|a| names.is_empty() || names.iter().any(|n| n == &a.name))
             .collect())
     }
+}
+
+/// The paper's four networks, in its tables' order.
+const PAPER_NETS: [NetKind; 4] = [NetKind::Mlp, NetKind::Smode, NetKind::LipsNet, NetKind::Ltc];
+
+/// One arm per (task, net), named `<task>-<net>`, each with `extra` overrides.
+fn tasks_x_nets(tasks: &[Task], extra: &[(&'static str, &str)]) -> Vec<Arm> {
+    let mut arms = Vec::new();
+    for t in tasks {
+        for n in PAPER_NETS {
+            let mut sets = vec![("env", t.name().to_string()), ("net", n.as_str().to_string())];
+            sets.extend(extra.iter().map(|(k, v)| (*k, v.to_string())));
+            arms.push(Arm { name: format!("{}-{n}", t.name()), sets });
+        }
+    }
+    arms
+}
+
+/// One arm of an ablation: its name (the run directories' prefix) and scenario overrides.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Arm {
+    pub name: String,
+    pub sets: Vec<(&'static str, String)>,
 }
 
 /// The grid, from `scenarios/ablation-<env>.yaml` and flags.
@@ -138,7 +188,8 @@ pub struct AblationConfig {
     /// Which of the ablation's arms to run (empty: all), e.g. `[mlp, smode]`.
     pub variants: Vec<String>,
     pub noise_kind: NoiseKind,
-    pub levels: Vec<f64>,
+    /// Numbers, or `level1`/`level2`: each run's task's own two levels (grids over tasks).
+    pub levels: Vec<LevelArg>,
     pub seeds: u64,
     pub steps: u64,
     pub eval_episodes: usize,
@@ -160,7 +211,7 @@ impl Default for AblationConfig {
             what: None,
             variants: vec![],
             noise_kind: NoiseKind::Uniform,
-            levels: vec![0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
+            levels: [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6].map(LevelArg::Value).to_vec(),
             seeds: 5,
             steps: 40_000,
             eval_episodes: 20,
@@ -173,8 +224,9 @@ impl Default for AblationConfig {
 
 impl AblationConfig {
     pub fn validate(&self) -> std::result::Result<(), String> {
-        if self.levels.is_empty() || self.levels.iter().any(|l| !l.is_finite() || *l < 0.0) {
-            return Err("levels must be a non-empty list of numbers >= 0".into());
+        let bad = |l: &LevelArg| matches!(l, LevelArg::Value(x) if !x.is_finite() || *x < 0.0);
+        if self.levels.is_empty() || self.levels.iter().any(bad) {
+            return Err("levels must be a non-empty list of numbers >= 0 or level1/level2".into());
         }
         if self.seeds == 0 || self.seeds > 1000 {
             return Err(format!(
@@ -204,8 +256,9 @@ pub struct Job {
 /// Build every run's scenario up front, so a bad setting fails before anything trains.
 pub fn plan(cfg: &AblationConfig, what: What, out: &Path) -> Result<Vec<Job>> {
     let mut jobs = Vec::new();
-    for (variant, sets) in what.select(&cfg.variants).map_err(Error::config)? {
-        for &level in &cfg.levels {
+    for arm in what.select(&cfg.variants).map_err(Error::config)? {
+        let (variant, sets) = (arm.name.as_str(), &arm.sets);
+        for &level_arg in &cfg.levels {
             for seed in 0..cfg.seeds {
                 let mut ov: Vec<(String, String)> = vec![
                     ("env".into(), cfg.env.to_string()),
@@ -213,7 +266,7 @@ pub fn plan(cfg: &AblationConfig, what: What, out: &Path) -> Result<Vec<Job>> {
                     ("seed".into(), seed.to_string()),
                     ("steps".into(), cfg.steps.to_string()),
                     ("noise.kind".into(), cfg.noise_kind.as_str().into()),
-                    ("noise.level".into(), level.to_string()),
+                    ("noise.level".into(), format!("'{level_arg}'")),
                     ("eval.interval".into(), "0".into()),
                 ];
                 for (k, v) in &cfg.set {
@@ -222,10 +275,12 @@ pub fn plan(cfg: &AblationConfig, what: What, out: &Path) -> Result<Vec<Job>> {
                         serde_yaml_ng::to_string(v).map_err(|e| Error::config(e.to_string()))?,
                     ));
                 }
-                for (k, v) in &sets {
-                    ov.push((k.to_string(), v.to_string()));
+                for (k, v) in sets {
+                    ov.push((k.to_string(), v.clone()));
                 }
                 let scenario = Scenario::load(None, &ov)?;
+                // A level name means the arm's task's own level.
+                let level = scenario.noise.level;
                 let dir = out
                     .join("runs")
                     .join(format!("{variant}-noise{level}-s{seed}"));
@@ -251,7 +306,7 @@ pub struct GridRequest {
     pub what: Option<What>,
     pub config: Option<PathBuf>,
     pub seeds: Option<u64>,
-    pub levels: Option<Vec<f64>>,
+    pub levels: Option<Vec<LevelArg>>,
     pub variants: Option<Vec<String>>,
     pub steps: Option<u64>,
     pub eval_episodes: Option<usize>,
@@ -265,8 +320,10 @@ pub struct Grid {
     /// The grid file's path, or the built-in grid's name, for error messages.
     pub origin: String,
     pub jobs: Vec<Job>,
-    /// `<runs dir>/ablation-<env>-<what>`.
+    /// `<runs dir>/ablation-<env>-<what>` (`ablation-<what>` for a grid over several tasks).
     pub out: PathBuf,
+    /// The grid file's step budget, before `--steps`.
+    pub file_steps: u64,
 }
 
 impl Grid {
@@ -282,6 +339,12 @@ impl Grid {
         let declared = serde_yaml_ng::from_str::<Value>(&text)
             .ok()
             .is_some_and(|v| v.get("env").is_some());
+        if what_of(req, &cfg).spans_tasks() && req.env.is_some() {
+            return Err(Error::config(format!(
+                "--what {} runs on several tasks (each arm names its own); drop --env",
+                what_of(req, &cfg)
+            )));
+        }
         let env = match (req.env, declared) {
             (Some(f), true) if f != cfg.env => {
                 return Err(Error::config(format!(
@@ -311,7 +374,11 @@ impl Grid {
             };
             return Err(Error::config(format!("{blame}: {e}")));
         }
-        let out = runs_dir.join(format!("ablation-{env}-{what}"));
+        let out = if what.spans_tasks() {
+            runs_dir.join(format!("ablation-{what}"))
+        } else {
+            runs_dir.join(format!("ablation-{env}-{what}"))
+        };
         // Every run's scenario is the task's built-in one with the grid's `set:` values
         // applied, resolved as overrides (whose origin reads "command line"): name the file.
         let jobs = plan(&cfg, what, &out).map_err(|e| {
@@ -324,7 +391,8 @@ impl Grid {
                 "{origin}: mpc_baseline needs a task with a model, and {env} has none"
             )));
         }
-        Ok(Grid { cfg, what, origin, jobs, out })
+        let file_steps = from_file.steps;
+        Ok(Grid { cfg, what, origin, jobs, out, file_steps })
     }
 
     /// Runs already in the grid's directory must be of this grid: a run whose `config.yaml`
@@ -347,6 +415,18 @@ impl Grid {
             }
         }
         Ok(())
+    }
+
+    /// The summary's line for a grid run at another budget than its file's (`--steps`), so a
+    /// reduced grid is never read as the paper's protocol; empty otherwise.
+    pub fn budget_note(&self) -> String {
+        if self.cfg.steps == self.file_steps {
+            return String::new();
+        }
+        format!(
+            "\n**Reduced budget:** every run trained for {} environment steps instead of the grid's {} (`--steps`), so these are not the numbers of the grid's protocol.\n",
+            self.cfg.steps, self.file_steps
+        )
     }
 
     /// The task settings every run shares (`set:` applies to all), which MPC is evaluated on.
@@ -376,6 +456,12 @@ impl GridRequest {
             cfg.eval_episodes = e;
         }
     }
+}
+
+/// The ablation a request and its grid file name (the flag, else the file's, else
+/// regularisers), before they are checked against each other.
+fn what_of(req: &GridRequest, cfg: &AblationConfig) -> What {
+    req.what.or(cfg.what).unwrap_or(What::Regularisers)
 }
 
 /// The first line where two YAML texts differ, as `was → now`.

@@ -5,7 +5,7 @@ use std::path::Path;
 use super::grid::AblationConfig;
 use super::run::{MPC, RunResult};
 use crate::rundir::write_atomic;
-use crate::envs::{EnvKind, NoiseKind};
+use crate::envs::NoiseKind;
 use crate::metrics::mean_std;
 use crate::plot::{Panel, Series, save_png};
 use crate::Result;
@@ -120,7 +120,7 @@ pub fn figure(
     path: &Path,
     cells: &[Cell],
     mpc: Option<&Cell>,
-    env: EnvKind,
+    env: &str,
     kind: NoiseKind,
 ) -> Result<()> {
     let mut variants: Vec<String> = Vec::new();
@@ -190,7 +190,10 @@ pub fn write_outputs(
     write_atomic(&out.join("ablation.csv"), results_csv(results).as_bytes())?;
     let summary = report_md(&cells, cfg.noise_kind, mpc) + note;
     write_atomic(&out.join("summary.md"), summary.as_bytes())?;
-    figure(&out.join("ablation.png"), &cells, mpc, cfg.env, cfg.noise_kind)?;
+    // A grid over several tasks is titled by its ablation, the others by their task.
+    let what = cfg.what.filter(|w| w.spans_tasks());
+    let title = what.map_or_else(|| cfg.env.to_string(), |w| w.to_string());
+    figure(&out.join("ablation.png"), &cells, mpc, &title, cfg.noise_kind)?;
     Ok(summary)
 }
 

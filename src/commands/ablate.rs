@@ -34,8 +34,12 @@ pub fn run(cli: &Cli, a: &AblateArgs) -> Result<()> {
     match a.launcher {
         Some(Launcher::Slurm) => return submit(a, &grid),
         None if slurm::was_submitted(&grid.out) => return collect(&grid),
-        Some(Launcher::Local) | None => {}
+        Some(Launcher::Local) | None => run_local(cli, &grid, jobs_n),
     }
+}
+
+/// The grid on this machine, `jobs_n` runs at a time.
+fn run_local(cli: &Cli, grid: &Grid, jobs_n: usize) -> Result<()> {
     let (cfg, what, jobs, out) = (&grid.cfg, grid.what, &grid.jobs, &grid.out);
     let env = cfg.env;
     std::fs::create_dir_all(&out)
@@ -46,7 +50,7 @@ pub fn run(cli: &Cli, a: &AblateArgs) -> Result<()> {
     )?;
 
     let start = Instant::now();
-    let mpc = mpc_baseline(cli, &grid, jobs_n)?;
+    let mpc = mpc_baseline(cli, grid, jobs_n)?;
     let progress = std::sync::Mutex::new(smode::progress::Progress::new(
         jobs.len() as u64,
         "ablate runs",
@@ -69,7 +73,7 @@ pub fn run(cli: &Cli, a: &AblateArgs) -> Result<()> {
             return Err(e.into());
         }
     };
-    let summary = ablation::write_outputs(out, &results, cfg, mpc.as_ref(), "")?;
+    let summary = ablation::write_outputs(out, &results, cfg, mpc.as_ref(), &grid.budget_note())?;
     let wall = start.elapsed().as_secs_f64();
     progress.lock().expect("lock").finish("");
     print!("{summary}");
@@ -180,11 +184,10 @@ fn collect(grid: &Grid) -> Result<()> {
         .filter(|&i| ablation::run::read_result(&grid.jobs[i]).is_none())
         .map(|i| (i, grid.jobs[i].dir.as_path(), slurm::log_of(&grid.out, i)))
         .collect();
-    let note = if missing.is_empty() {
-        String::new()
-    } else {
-        ablation::missing_md(&missing, grid.jobs.len())
-    };
+    let mut note = grid.budget_note();
+    if !missing.is_empty() {
+        note.push_str(&ablation::missing_md(&missing, grid.jobs.len()));
+    }
     // The MPC baseline is not a cell: a Slurm grid is summarised without it.
     let summary = ablation::write_outputs(&grid.out, &results, &grid.cfg, None, &note)?;
     print!("{summary}");

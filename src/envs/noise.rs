@@ -74,6 +74,41 @@ pub enum LevelArg {
     Named(usize),
 }
 
+/// A number, or the name `level1`/`level2` (grid files' `levels:`).
+impl Serialize for LevelArg {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        match self {
+            LevelArg::Value(x) => s.serialize_f64(*x),
+            LevelArg::Named(i) => s.serialize_str(LEVEL_NAMES[*i]),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for LevelArg {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Number(f64),
+            Name(String),
+        }
+        let text = match Raw::deserialize(d)? {
+            Raw::Number(x) => x.to_string(),
+            Raw::Name(s) => s,
+        };
+        LevelArg::parse(&text).map_err(serde::de::Error::custom)
+    }
+}
+
+impl std::fmt::Display for LevelArg {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LevelArg::Value(x) => write!(f, "{x}"),
+            LevelArg::Named(i) => f.write_str(LEVEL_NAMES[*i]),
+        }
+    }
+}
+
 impl LevelArg {
     /// `level1`/`level2` (any case) or a finite number >= 0.
     pub fn parse(s: &str) -> std::result::Result<LevelArg, String> {
