@@ -112,7 +112,7 @@ def main():
             rel = os.path.relpath(path, src)
             text = open(path, encoding="utf-8").read()
             lines = text.count("\n")
-            if lines > max_file or show_all:
+            if lines > max_file or (show_all and lines > max_file * 3 // 4):
                 over.append((lines > max_file, f"{rel}: file of {lines} lines"))
             if rel.startswith(EXEMPT_FN):
                 continue

@@ -205,7 +205,11 @@ pub fn missing_md(missing: &[(usize, &Path, Option<std::path::PathBuf>)], total:
         missing.len()
     );
     for (i, dir, log) in missing {
-        let log = log.as_ref().map(|l| l.display().to_string()).unwrap_or_else(|| "-".into());
+        let log = match log {
+            Some(l) if l.is_file() => l.display().to_string(),
+            Some(l) => format!("{} (not started)", l.display()),
+            None => "-".into(),
+        };
         s.push_str(&format!("| {i} | {} | {log} |\n", dir.display()));
     }
     s

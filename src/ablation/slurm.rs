@@ -183,7 +183,12 @@ pub fn submit(grid: &Grid, cells: &[usize], how: &Submit) -> Result<Submission> 
 
 fn sbatch_script(grid: &Grid, cells: &[usize], how: &Submit, logs: &Path) -> String {
     let mut s = String::from("#!/bin/bash\n");
-    s.push_str(&format!("#SBATCH --job-name=smode-{}-{}\n", grid.cfg.env, grid.what));
+    let name = if grid.what.spans_tasks() {
+        format!("smode-{}", grid.what)
+    } else {
+        format!("smode-{}-{}", grid.cfg.env, grid.what)
+    };
+    s.push_str(&format!("#SBATCH --job-name={name}\n"));
     s.push_str(&format!("#SBATCH --array={}%{}\n", ranges(cells), how.max_parallel.max(1)));
     s.push_str(&format!("#SBATCH --output={}/%A_%a.out\n", logs.display()));
     s.push_str(&format!("#SBATCH --chdir={}\n", how.chdir.display()));
