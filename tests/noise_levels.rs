@@ -1,110 +1,13 @@
-//! Where each task's two default noise levels come from, and a check that the stored constants
-//! still agree with the observation scale they were derived from.
+//! The stored noise-level constants still agree with the observation scale they were derived
+//! from, and the level names resolve. The derivation itself (20k random steps per task) is a
+//! measurement, not a test: `cargo run --release --example noise_levels_table` prints it.
 
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha12Rng;
-use smode::envs::make_env;
+#[path = "common/noise_scale.rs"]
+mod noise_scale;
+
+use noise_scale::{derived, obs_scale, quiet_mujoco};
 use smode::envs::mujoco::Task;
 use smode::scenario::Scenario;
-
-fn quiet_mujoco() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        use mujoco_rs::prelude::{log_config, set_log_config};
-        unsafe { set_log_config(log_config().with_logto_file(false)) };
-    });
-}
-
-/// Per-dimension standard deviations of the noise-free observation over `steps` uniformly random
-/// agent actions, resetting at episode ends (reset observations included).
-fn obs_std(task: &str, steps: usize, seed: u64) -> Vec<f64> {
-    let mut env = make_env(task, &smode::scenario::EnvConfig::default()).unwrap();
-    let mut rng = ChaCha12Rng::seed_from_u64(seed);
-    let n = env.obs_dim();
-    let (mut sum, mut sq, mut count) = (vec![0.0; n], vec![0.0; n], 0.0);
-    let mut add = |o: &[f64]| {
-        for (i, v) in o.iter().enumerate() {
-            sum[i] += v;
-            sq[i] += v * v;
-        }
-        count += 1.0;
-    };
-    let obs = env.reset(&mut rng);
-    add(&obs);
-    for _ in 0..steps {
-        let a: Vec<f64> = (0..env.act_dim())
-            .map(|_| rng.random_range(-1.0..=1.0))
-            .collect();
-        let s = env.step(&a).unwrap();
-        add(&s.obs);
-        if s.terminated || s.truncated {
-            add(&env.reset(&mut rng));
-        }
-    }
-    (0..n)
-        .map(|i| {
-            let m = sum[i] / count;
-            (sq[i] / count - m * m).max(0.0).sqrt()
-        })
-        .collect()
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    let k = v.len();
-    if k % 2 == 1 {
-        v[k / 2]
-    } else {
-        0.5 * (v[k / 2 - 1] + v[k / 2])
-    }
-}
-
-/// The scalar observation scale of a task: the median, over the observation dimensions that vary
-/// at all (std > 1e-6: Ant's and Pusher's constant contact/goal entries carry no signal), of
-/// the per-dimension standard deviation under random actions. The median ignores the few huge
-/// dimensions (Humanoid's cinert/cfrc_ext, clipped velocities) that would dominate a mean.
-fn obs_scale(task: &str, steps: usize, seed: u64) -> f64 {
-    median(
-        obs_std(task, steps, seed)
-            .into_iter()
-            .filter(|s| *s > 1e-6)
-            .collect(),
-    )
-}
-
-/// Round to two significant digits (through the decimal string, so 0.026 prints as 0.026).
-fn sig2(x: f64) -> f64 {
-    let decimals = (1 - x.abs().log10().floor() as i32).max(0) as usize;
-    format!("{x:.decimals$}").parse().unwrap()
-}
-
-/// Walker2d's paper levels (Table 7) scaled by the task's observation scale relative to Walker2d's.
-fn derived(task: &str, walker: f64, steps: usize, seed: u64) -> (f64, [f64; 2]) {
-    let r = obs_scale(task, steps, seed) / walker;
-    (r, [sig2(0.05 * r), sig2(0.1 * r)])
-}
-
-/// Prints the derivation table (run with `--ignored --nocapture`).
-#[test]
-#[ignore = "measurement tool: 20k random steps per task"]
-fn derive_noise_levels_table() {
-    quiet_mujoco();
-    let walker = obs_scale("walker2d", 20_000, 0);
-    println!("| task | scale | scale / walker2d | derived level1 | derived level2 |");
-    println!("|---|---|---|---|---|");
-    for task in Task::ALL {
-        let scale = obs_scale(task.name(), 20_000, 0);
-        let (r, l) = derived(task.name(), walker, 20_000, 0);
-        let (_, l2k) = derived(task.name(), obs_scale("walker2d", 2_000, 1), 2_000, 1);
-        println!(
-            "| {} | {scale:.4} | {r:.3} | {} | {} |   (2k steps seed 1: {:?})",
-            task.name(),
-            l[0],
-            l[1],
-            l2k
-        );
-    }
-}
 
 /// The stored constants of a few cheap tasks agree, within 2×, with a quick re-measurement
 /// (2,000 steps, another seed; the 20k-step derivation differs from it by under 15 %), so an

@@ -511,31 +511,3 @@ fn train_smoke_through_binary() {
     );
     assert!(fl.join("gaussian-0.05").join("fluctuation.png").is_file());
 }
-
-/// Not in CI (`cargo test --test vehicle -- --ignored --nocapture`): MPC's TAR on both tasks over
-/// 10 evaluation episodes of the default initial-state distribution (seed 0), for a few horizons.
-#[test]
-#[ignore]
-fn measure_mpc() {
-    for env in ["vehicle-dlc", "vehicle-sine"] {
-        for (h, it) in [(10, 3), (20, 3), (30, 5)] {
-            let cfg = MpcConfig {
-                horizon: h,
-                iterations: it,
-                ..MpcConfig::default()
-            };
-            let t0 = std::time::Instant::now();
-            let ev = evaluate_mpc(env, &EnvConfig::default(), 10, 0, &cfg).unwrap();
-            let term = ev.episodes.iter().filter(|e| e.terminated).count();
-            eprintln!(
-                "{env} horizon {h} iterations {it}: TAR {:.3} ± {:.3}  fluctuation {:.4} ± {:.4}  \
-                 terminated {term}/10  ({:.1} s)",
-                ev.tar,
-                ev.tar_std,
-                ev.fluct,
-                ev.fluct_std,
-                t0.elapsed().as_secs_f64()
-            );
-        }
-    }
-}
