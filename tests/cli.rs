@@ -31,40 +31,62 @@ fn f(row: &BTreeMap<String, String>, k: &str) -> f64 {
         .unwrap_or_else(|_| panic!("column {k} = {:?}", row[k]))
 }
 
-/// One LQR training run shared by the tests that need a trained policy.
+/// The built-in LQR MLP training (160k steps, minutes), for the test that checks what it learns.
 fn trained() -> &'static (tempfile::TempDir, PathBuf) {
     static RUN: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
+    RUN.get_or_init(|| lqr_mlp_run(&[]))
+}
+
+/// The same run cut to 200 steps (under a second), for the tests that only need its files: the
+/// network's shapes, config and checkpoint layout are those of the full run.
+fn short_trained() -> &'static (tempfile::TempDir, PathBuf) {
+    static RUN: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
     RUN.get_or_init(|| {
-        let tmp = tempfile::tempdir().unwrap();
-        let out = tmp.path().join("runs");
-        let scen = root().join("scenarios/lqr-infadp.yaml");
-        let o = smode(
-            &[
-                "train",
-                "--scenario",
-                scen.to_str().unwrap(),
-                "--env",
-                "lqr",
-                "--net",
-                "mlp",
-                "--seed",
-                "0",
-                "--quiet",
-                "--out",
-                out.to_str().unwrap(),
-                "--name",
-                "lqr-mlp",
-            ],
-            tmp.path(),
-        );
-        assert!(
-            o.status.success(),
-            "training failed: {}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-        let dir = out.join("lqr-mlp");
-        (tmp, dir)
+        lqr_mlp_run(&[
+            "--steps",
+            "200",
+            "--set",
+            "eval.interval=100",
+            "--set",
+            "eval.episodes=1",
+            "--set",
+            "infadp.warmup_steps=50",
+            "--set",
+            "infadp.batch_size=16",
+        ])
     })
+}
+
+/// Train the built-in LQR scenario with an MLP (seed 0) plus `extra` arguments.
+fn lqr_mlp_run(extra: &[&str]) -> (tempfile::TempDir, PathBuf) {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("runs");
+    let scen = root().join("scenarios/lqr-infadp.yaml");
+    let mut args = vec![
+        "train",
+        "--scenario",
+        scen.to_str().unwrap(),
+        "--env",
+        "lqr",
+        "--net",
+        "mlp",
+        "--seed",
+        "0",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+        "--name",
+        "lqr-mlp",
+    ];
+    args.extend_from_slice(extra);
+    let o = smode(&args, tmp.path());
+    assert!(
+        o.status.success(),
+        "training failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let dir = out.join("lqr-mlp");
+    (tmp, dir)
 }
 
 /// The optimal 200-step cost from x0 by the backward Riccati recursion, written here from the
@@ -445,7 +467,7 @@ fn missing_runs_and_checkpoints_are_reported() {
 
 #[test]
 fn mismatched_or_damaged_checkpoints_are_reported() {
-    let (_tmp, trained_dir) = trained();
+    let (_tmp, trained_dir) = short_trained();
     let t = scratch();
     let copy = |name: &str| {
         let d = t.path().join("runs").join(name);
