@@ -292,6 +292,7 @@ fn bad_ablation_requests_fail_cleanly() {
 }
 
 #[test]
+#[ignore = "slow tier: an 8-run LQR grid, interrupted and finished, ~1 min"]
 fn sigint_keeps_finished_runs_and_the_same_command_continues() {
     use std::process::Stdio;
     use std::time::{Duration, Instant};

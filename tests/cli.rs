@@ -130,6 +130,7 @@ fn riccati_optimal_return(x0: [f64; 2]) -> f64 {
 }
 
 #[test]
+#[ignore = "slow tier: full built-in LQR training (160k steps) plus noisy evaluations, minutes"]
 fn lqr_mlp_reaches_riccati_optimum_within_2_percent_and_noise_raises_fluctuation() {
     let (tmp, dir) = trained();
     let o = smode(

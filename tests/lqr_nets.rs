@@ -62,16 +62,19 @@ fn within_five_percent_of_riccati(net: &str) {
 }
 
 #[test]
+#[ignore = "slow tier: 160k-step LQR training of a LipsNet actor, minutes"]
 fn lqr_lipsnet_within_5_percent_of_riccati() {
     within_five_percent_of_riccati("lipsnet");
 }
 
 #[test]
+#[ignore = "slow tier: 160k-step LQR training of an LTC actor, minutes"]
 fn lqr_ltc_within_5_percent_of_riccati() {
     within_five_percent_of_riccati("ltc");
 }
 
 #[test]
+#[ignore = "slow tier: 160k-step LQR training of a SmODE actor, minutes"]
 fn lqr_smode_within_5_percent_of_riccati() {
     within_five_percent_of_riccati("smode");
 }

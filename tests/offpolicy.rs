@@ -499,11 +499,13 @@ fn learns(algo: &str) {
 }
 
 #[test]
+#[ignore = "slow tier: 16k-step SAC learning run, ~1 min"]
 fn sac_learns_inverted_pendulum() {
     learns("sac");
 }
 
 #[test]
+#[ignore = "slow tier: 16k-step DSAC-T learning run, ~40 s"]
 fn dsac_learns_inverted_pendulum() {
     learns("dsac");
 }

@@ -159,6 +159,7 @@ fn kill_and_resume(args: &[&str], max_delay_ms: u64) {
 }
 
 #[test]
+#[ignore = "slow tier: two 6000-step SmODE INFADP trainings, ~40 s"]
 fn sigkill_then_resume_is_bit_identical_lqr_infadp() {
     kill_and_resume(
         &[
@@ -436,6 +437,7 @@ fn resume_keeps_a_progress_csv_without_the_stateless_columns() {
 /// Issue #5, item 4: the same seed reproduces the first 10k steps of progress.csv (one thread)
 /// on Walker2d with DSAC-T: updates start at step 1000 so most of the 10k steps train.
 #[test]
+#[ignore = "slow tier: two 10k-step Walker2d DSAC-T trainings, ~1.5 min"]
 fn same_seed_same_first_10k_steps_walker2d_dsac() {
     let tmp = tempfile::tempdir().unwrap();
     let cwd = tmp.path();
