@@ -83,6 +83,7 @@ fn grid_args<'a>(out: &'a str, steps: &'a str, variants: &'a str, seeds: &'a str
 }
 
 #[test]
+#[ignore = "slow tier: needs the Slurm cluster of tools/slurm-local.sh (.ci/run starts it)"]
 fn a_slurm_grid_collects_to_the_same_results_as_a_local_one() {
     need_slurm();
     let tmp = tempfile::tempdir().unwrap();
@@ -110,6 +111,7 @@ fn a_slurm_grid_collects_to_the_same_results_as_a_local_one() {
 }
 
 #[test]
+#[ignore = "slow tier: needs the Slurm cluster of tools/slurm-local.sh (.ci/run starts it)"]
 fn a_cell_stopped_by_slurm_resumes_from_its_checkpoint_when_resubmitted() {
     need_slurm();
     let tmp = tempfile::tempdir().unwrap();
