@@ -23,7 +23,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha12Rng;
 use serde_json::{Value, json};
 
-use crate::algos::collect::{Envs, finite_or_null};
+use crate::algos::collect::Envs;
 use crate::algos::AlgoKind;
 use crate::algos::dsac::Dsac;
 use crate::algos::infadp::Infadp;
@@ -31,7 +31,8 @@ use crate::algos::offpolicy::{LoopConfig, OffPolicyAgent, explore_action};
 use crate::algos::sac::Sac;
 use crate::algos::td3::Td3;
 use crate::algos::offpolicy::{ActorState, burn_in};
-use crate::algos::replay::{Record, Replay};
+use crate::algos::replay::{Record, Replay, ReplayMeta};
+use crate::algos::saved::finite;
 use crate::checkpoint::{self, Header};
 use crate::envs::NoisyEnv;
 use crate::metrics::{evaluate, evaluate_with};
@@ -510,8 +511,10 @@ pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<Trai
             Some(o) => {
                 let file = dir.join(CHECKPOINT_DIR).join(replay_file(t));
                 let saved = checkpoint::load(&file)?;
+                let meta: ReplayMeta = serde_json::from_value(Value::Object(o.clone()))
+                    .map_err(|e| Error::config(format!("resume state: replay: {e}")))?;
                 replay
-                    .restore(&saved.tensors, &Value::Object(o.clone()))
+                    .restore(&saved.tensors, &meta)
                     .map_err(|msg| Error::Checkpoint { path: file, msg })?;
             }
             None => {
@@ -651,7 +654,7 @@ pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<Trai
                 let mut h = rec.header.clone();
                 h.step = t;
                 checkpoint::save(&ckpt_dir.join(replay_file(t)), &h, &rt)?;
-                meta
+                json!(meta)
             } else {
                 Value::Null
             };
@@ -660,8 +663,8 @@ pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<Trai
                 "step": t,
                 "updates": updates,
                 "wall_s": rec.elapsed_s(),
-                "best_tar": finite_or_null(rec.best_tar()),
-                "last_metrics": last_metrics.iter().map(|v| finite_or_null(*v)).collect::<Vec<_>>(),
+                "best_tar": finite(rec.best_tar()),
+                "last_metrics": last_metrics.iter().map(|v| finite(*v)).collect::<Vec<_>>(),
                 "explore_rng": rng_to_json(&explore_rng),
                 "replay_rng": rng_to_json(&replay_rng),
                 "agent": agent.extra_state(),

@@ -14,12 +14,13 @@ use candle_core::{DType, Device, Tensor};
 use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
 use rayon::prelude::*;
-use serde_json::{Value, json};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
 
-use crate::params::{SEED_ENV, SEED_TRAIN_NOISE};
+use super::saved::{self, RngState};
 use crate::envs::{Env, EnvConfig, EnvKind, NoiseSpec, NoisyEnv};
 use crate::nets::Actor;
-use crate::params::{rng_from_json, rng_to_json, sub_seed};
+use crate::params::{SEED_ENV, SEED_TRAIN_NOISE, sub_seed};
 use crate::{Error, Result};
 
 /// One environment and everything that continues its episode.
@@ -265,70 +266,86 @@ impl Envs {
     /// Everything needed to continue: JSON (exact f64) plus the recurrent state tensor.
     pub fn save(&self, tensors: &mut HashMap<String, Tensor>) -> Value {
         if let Some(s) = &self.state {
-            tensors.insert("loop.policy_state".into(), s.clone());
+            tensors.insert(POLICY_STATE.into(), s.clone());
         }
-        let slots: Vec<Value> = self
+        let slots = self
             .slots
             .iter()
-            .map(|s| {
-                json!({
-                    "snapshot": s.env.snapshot(),
-                    "obs": s.obs,
-                    "ep_ret": s.ep_ret,
-                    "fresh": s.fresh,
-                    "reset_rng": rng_to_json(&s.reset_rng),
-                    "noise_rng": rng_to_json(s.env.noise_rng()),
-                })
+            .map(|s| SlotState {
+                snapshot: s.env.snapshot(),
+                obs: s.obs.clone(),
+                ep_ret: s.ep_ret,
+                fresh: s.fresh,
+                reset_rng: RngState::of(&s.reset_rng),
+                noise_rng: RngState::of(s.env.noise_rng()),
             })
             .collect();
-        json!({
-            "episodes": self.episodes,
-            "faults": self.faults,
-            "last_return": finite_or_null(self.last_return),
-            "slots": slots,
+        saved::to_json(&EnvsState {
+            episodes: self.episodes,
+            faults: self.faults,
+            last_return: saved::finite(self.last_return),
+            slots,
         })
     }
 
     /// Inverse of [`Envs::save`].
     pub fn restore(&mut self, v: &Value, tensors: &HashMap<String, Tensor>) -> Result<()> {
-        let bad =
-            |what: &str| Error::config(format!("resume state: {what} is missing or malformed"));
-        let slots = v["slots"].as_array().ok_or_else(|| bad("envs.slots"))?;
-        if slots.len() != self.slots.len() {
+        let st: EnvsState = saved::parse(v, "envs")?;
+        if st.slots.len() != self.slots.len() {
             return Err(Error::config(format!(
                 "resume state holds {} environments but the run has num_envs = {}",
-                slots.len(),
+                st.slots.len(),
                 self.slots.len()
             )));
         }
-        for (slot, sv) in self.slots.iter_mut().zip(slots) {
-            let snap: Vec<f64> = serde_json::from_value(sv["snapshot"].clone())
-                .map_err(|_| bad("envs.slots.snapshot"))?;
-            slot.env.restore(&snap)?;
-            slot.obs =
-                serde_json::from_value(sv["obs"].clone()).map_err(|_| bad("envs.slots.obs"))?;
-            if slot.obs.len() != self.obs_dim {
-                return Err(bad("envs.slots.obs"));
+        for (slot, sv) in self.slots.iter_mut().zip(st.slots) {
+            if sv.obs.len() != self.obs_dim {
+                return Err(Error::config(format!(
+                    "resume state: envs.slots.obs holds {} values but the task observes {}",
+                    sv.obs.len(),
+                    self.obs_dim
+                )));
             }
-            slot.ep_ret = sv["ep_ret"]
-                .as_f64()
-                .ok_or_else(|| bad("envs.slots.ep_ret"))?;
-            // Absent in checkpoints from before episode links: a mid-episode continuation.
-            slot.fresh = sv["fresh"].as_bool().unwrap_or(false);
-            slot.reset_rng = rng_from_json(&sv["reset_rng"], "env reset").map_err(Error::config)?;
-            slot.env.set_noise_rng(
-                rng_from_json(&sv["noise_rng"], "obs noise").map_err(Error::config)?,
-            );
+            slot.env.restore(&sv.snapshot)?;
+            slot.obs = sv.obs;
+            slot.ep_ret = sv.ep_ret;
+            slot.fresh = sv.fresh;
+            slot.reset_rng = sv.reset_rng.rng("env reset")?;
+            slot.env.set_noise_rng(sv.noise_rng.rng("obs noise")?);
         }
-        self.episodes = v["episodes"].as_u64().ok_or_else(|| bad("envs.episodes"))?;
-        self.faults = v["faults"].as_u64().ok_or_else(|| bad("envs.faults"))?;
-        self.last_return = v["last_return"].as_f64().unwrap_or(f64::NAN);
-        self.state = tensors.get("loop.policy_state").cloned();
+        self.episodes = st.episodes;
+        self.faults = st.faults;
+        self.last_return = st.last_return.unwrap_or(f64::NAN);
+        self.state = tensors.get(POLICY_STATE).cloned();
         Ok(())
     }
 }
 
-/// JSON has no NaN or infinity: those become null (read back as the caller's default).
-pub fn finite_or_null(x: f64) -> Value {
-    if x.is_finite() { json!(x) } else { Value::Null }
+/// Checkpoint name of the recurrent actor state of every environment.
+const POLICY_STATE: &str = "loop.policy_state";
+
+/// What [`Envs::save`] keeps of the environments (every field required).
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EnvsState {
+    episodes: u64,
+    faults: u64,
+    /// Null before the first finished episode.
+    #[serde(deserialize_with = "Option::deserialize")]
+    last_return: Option<f64>,
+    slots: Vec<SlotState>,
+}
+
+/// One environment mid-episode.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SlotState {
+    /// The simulator's state ([`crate::envs::Env::snapshot`]).
+    snapshot: Vec<f64>,
+    obs: Vec<f64>,
+    ep_ret: f64,
+    /// `obs` opens an episode.
+    fresh: bool,
+    reset_rng: RngState,
+    noise_rng: RngState,
 }

@@ -12,6 +12,7 @@ pub mod kind;
 pub mod offpolicy;
 pub mod replay;
 pub mod sac;
+pub mod saved;
 pub mod td3;
 
 pub use kind::AlgoKind;

@@ -12,9 +12,48 @@ use std::collections::HashMap;
 use candle_core::{DType, Device, Tensor};
 use rand::Rng;
 use rand_chacha::ChaCha12Rng;
+use serde::{Deserialize, Serialize};
 
 /// No previous transition: the first step of an episode.
 const NO_LINK: i64 = -1;
+
+/// Checkpoint name of the episode links (each as its distance back in pushes).
+const PREV_BACK: &str = "replay.prev_back";
+
+/// The counters of a saved buffer, kept in the resume state beside its columns (in
+/// `replay-<step>.safetensors`). Every field is required.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReplayMeta {
+    /// Filled slots, and the slot the next push writes.
+    pub len: usize,
+    pub next: usize,
+    /// Transitions pushed over the run.
+    pub pushed: u64,
+    /// Per environment: the sequence number of its last transition in the running episode.
+    pub last_of_env: Vec<Option<u64>>,
+}
+
+/// Rows `[len, d]` of the saved column `name`, flat.
+fn saved_rows(
+    t: &HashMap<String, Tensor>,
+    name: &str,
+    len: usize,
+    d: usize,
+) -> std::result::Result<Vec<f32>, String> {
+    let x = t
+        .get(name)
+        .ok_or_else(|| format!("saved replay buffer lacks {name}"))?;
+    if x.dims() != [len, d] {
+        return Err(format!(
+            "saved replay buffer {name} has shape {:?}, expected [{len}, {d}]",
+            x.dims()
+        ));
+    }
+    x.flatten_all()
+        .and_then(|x| x.to_dtype(DType::F32)?.to_vec1::<f32>())
+        .map_err(|e| e.to_string())
+}
 
 pub struct Replay {
     cap: usize,
@@ -222,28 +261,14 @@ impl Replay {
             as u64
     }
 
-    /// The filled part of every column, for a checkpoint; plus the counters as JSON.
-    pub fn to_tensors(&self) -> candle_core::Result<(HashMap<String, Tensor>, serde_json::Value)> {
+    /// The filled part of every column, for a checkpoint; plus the counters.
+    pub fn to_tensors(&self) -> candle_core::Result<(HashMap<String, Tensor>, ReplayMeta)> {
         let n = self.len;
-        let col = |src: &[f32], d: usize| Tensor::from_slice(&src[..n * d], (n, d), &Device::Cpu);
         let mut m = HashMap::new();
-        m.insert("replay.obs".to_string(), col(&self.obs, self.obs_dim)?);
-        m.insert(
-            "replay.state".to_string(),
-            col(&self.state, self.state_dim)?,
-        );
-        m.insert("replay.act".to_string(), col(&self.act, self.act_dim)?);
-        m.insert("replay.rew".to_string(), col(&self.rew, 1)?);
-        m.insert(
-            "replay.next_obs".to_string(),
-            col(&self.next_obs, self.obs_dim)?,
-        );
-        m.insert("replay.done".to_string(), col(&self.done, 1)?);
-        if self.hid_dim > 0 {
-            m.insert("replay.hid".to_string(), col(&self.hid, self.hid_dim)?);
+        for (name, d, src) in self.columns() {
             m.insert(
-                "replay.next_hid".to_string(),
-                col(&self.next_hid, self.hid_dim)?,
+                name.to_string(),
+                Tensor::from_slice(&src[..n * d], (n, d), &Device::Cpu)?,
             );
         }
         // Checkpoints hold f32 only: each link as its distance back in pushes (0: none), which
@@ -255,42 +280,60 @@ impl Replay {
             })
             .collect();
         m.insert(
-            "replay.prev_back".to_string(),
+            PREV_BACK.to_string(),
             Tensor::from_vec(back, (n, 1), &Device::Cpu)?,
         );
-        let meta = serde_json::json!({
-            "len": self.len,
-            "next": self.next,
-            "pushed": self.pushed,
-            "last_of_env": self.last_of_env,
-        });
+        let meta = ReplayMeta {
+            len: self.len,
+            next: self.next,
+            pushed: self.pushed,
+            last_of_env: self.last_of_env.clone(),
+        };
         Ok((m, meta))
+    }
+
+    /// The saved columns: (checkpoint name, width, data); the actor-state pair only when stored.
+    fn columns(&self) -> Vec<(&'static str, usize, &Vec<f32>)> {
+        let mut cols = vec![
+            ("replay.obs", self.obs_dim, &self.obs),
+            ("replay.state", self.state_dim, &self.state),
+            ("replay.act", self.act_dim, &self.act),
+            ("replay.rew", 1, &self.rew),
+            ("replay.next_obs", self.obs_dim, &self.next_obs),
+            ("replay.done", 1, &self.done),
+        ];
+        if self.hid_dim > 0 {
+            cols.push(("replay.hid", self.hid_dim, &self.hid));
+            cols.push(("replay.next_hid", self.hid_dim, &self.next_hid));
+        }
+        cols
     }
 
     /// Inverse of [`Replay::to_tensors`] into a buffer of the same capacity and sizes.
     pub fn restore(
         &mut self,
         t: &HashMap<String, Tensor>,
-        meta: &serde_json::Value,
+        meta: &ReplayMeta,
     ) -> std::result::Result<(), String> {
-        let get = |k: &str| {
-            meta[k]
-                .as_u64()
-                .ok_or_else(|| format!("saved replay buffer lacks its {k} counter"))
-        };
-        let (len, next) = (get("len")? as usize, get("next")? as usize);
+        let (len, next) = (meta.len, meta.next);
         if len > self.cap || next >= self.cap.max(1) || (len < self.cap && next != len) {
             return Err(format!(
                 "saved replay buffer has len {len}, next {next}; this run's capacity is {}",
                 self.cap
             ));
         }
-        // Buffers saved before episode links existed: no links (burn-in finds no history).
-        let pushed = meta["pushed"].as_u64().unwrap_or(len as u64);
-        let last_of_env: Vec<Option<u64>> =
-            serde_json::from_value(meta["last_of_env"].clone()).unwrap_or_default();
-        let hid_dim = self.hid_dim;
-        let mut cols: Vec<(&str, usize, &mut Vec<f32>)> = vec![
+        self.restore_columns(t, len)?;
+        self.len = len;
+        self.next = next;
+        self.pushed = meta.pushed;
+        self.restore_links(t, len)?;
+        self.last_of_env = meta.last_of_env.clone();
+        Ok(())
+    }
+
+    /// [`Replay::columns`], writable.
+    fn columns_mut(&mut self) -> Vec<(&'static str, usize, &mut Vec<f32>)> {
+        let mut cols = vec![
             ("replay.obs", self.obs_dim, &mut self.obs),
             ("replay.state", self.state_dim, &mut self.state),
             ("replay.act", self.act_dim, &mut self.act),
@@ -298,55 +341,46 @@ impl Replay {
             ("replay.next_obs", self.obs_dim, &mut self.next_obs),
             ("replay.done", 1, &mut self.done),
         ];
-        if hid_dim > 0 {
-            cols.push(("replay.hid", hid_dim, &mut self.hid));
-            cols.push(("replay.next_hid", hid_dim, &mut self.next_hid));
+        if self.hid_dim > 0 {
+            cols.push(("replay.hid", self.hid_dim, &mut self.hid));
+            cols.push(("replay.next_hid", self.hid_dim, &mut self.next_hid));
         }
-        for (name, d, dst) in cols {
-            let x = t.get(name).ok_or_else(|| {
-                format!(
+        cols
+    }
+
+    /// The first `len` rows of every column from `t`.
+    fn restore_columns(
+        &mut self,
+        t: &HashMap<String, Tensor>,
+        len: usize,
+    ) -> std::result::Result<(), String> {
+        for (name, d, dst) in self.columns_mut() {
+            if !t.contains_key(name) {
+                return Err(format!(
                     "saved replay buffer lacks {name} (saved under another actor-state protocol?)"
-                )
-            })?;
-            if x.dims() != [len, d] {
-                return Err(format!(
-                    "saved replay buffer {name} has shape {:?}, expected [{len}, {d}]",
-                    x.dims()
                 ));
             }
-            let v = x
-                .flatten_all()
-                .and_then(|x| x.to_vec1::<f32>())
-                .map_err(|e| e.to_string())?;
-            dst[..len * d].copy_from_slice(&v);
+            dst[..len * d].copy_from_slice(&saved_rows(t, name, len, d)?);
         }
-        self.len = len;
-        self.next = next;
-        self.pushed = pushed;
-        match t.get("replay.prev_back") {
-            Some(p) if p.dims() == [len, 1] => {
-                let back = p
-                    .flatten_all()
-                    .and_then(|x| x.to_dtype(DType::F32)?.to_vec1::<f32>())
-                    .map_err(|e| e.to_string())?;
-                for (i, b) in back.into_iter().enumerate() {
-                    let seq = self.seq_of_slot(i);
-                    self.prev[i] = if b <= 0.0 || b as u64 > seq {
-                        NO_LINK
-                    } else {
-                        (seq - b as u64) as i64
-                    };
-                }
-            }
-            Some(p) => {
-                return Err(format!(
-                    "saved replay buffer replay.prev_back has shape {:?}, expected [{len}, 1]",
-                    p.dims()
-                ));
-            }
-            None => self.prev[..len].fill(NO_LINK),
+        Ok(())
+    }
+
+    /// The episode links of the first `len` slots from their saved distances back (once
+    /// `pushed`, `next` and `len` are restored: a slot's sequence number depends on them).
+    fn restore_links(
+        &mut self,
+        t: &HashMap<String, Tensor>,
+        len: usize,
+    ) -> std::result::Result<(), String> {
+        let back = saved_rows(t, PREV_BACK, len, 1)?;
+        for (i, b) in back.into_iter().enumerate() {
+            let seq = self.seq_of_slot(i);
+            self.prev[i] = if b <= 0.0 || b as u64 > seq {
+                NO_LINK
+            } else {
+                (seq - b as u64) as i64
+            };
         }
-        self.last_of_env = last_of_env;
         Ok(())
     }
 
