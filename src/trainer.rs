@@ -27,12 +27,14 @@ use crate::algos::collect::Envs;
 use crate::algos::AlgoKind;
 use crate::algos::dsac::Dsac;
 use crate::algos::infadp::Infadp;
-use crate::algos::offpolicy::{LoopConfig, OffPolicyAgent, explore_action};
+use crate::algos::metrics::Metrics;
+use crate::algos::offpolicy::{OffPolicyAgent, explore_action};
 use crate::algos::sac::Sac;
 use crate::algos::td3::Td3;
-use crate::algos::offpolicy::{ActorState, burn_in};
+use crate::algos::offpolicy::burn_in;
 use crate::algos::replay::{Record, Replay, ReplayMeta};
 use crate::algos::saved::finite;
+use crate::algos::settings::{ActorState, LoopConfig};
 use crate::checkpoint::{self, Header};
 use crate::envs::NoisyEnv;
 use crate::metrics::{evaluate, evaluate_with};
@@ -268,7 +270,7 @@ impl Recorder {
         &mut self,
         sc: &Scenario,
         c: &Counters,
-        metrics: &[f64],
+        metrics: &Metrics,
         actor: &dyn crate::nets::Actor,
         tensors: &std::collections::HashMap<String, candle_core::Tensor>,
         eval_env: &mut NoisyEnv,
@@ -292,7 +294,7 @@ impl Recorder {
             c.faults.to_string(),
             fmt(c.last_return),
         ];
-        row.extend(metrics.iter().map(|v| fmt(*v)));
+        row.extend(metrics.iter().map(|(_, v)| fmt(v)));
         row.extend([
             fmt(ev.tar),
             fmt(ev.tar_std),
@@ -437,15 +439,15 @@ pub fn make_agent(
         }
         AlgoKind::Dsac => {
             let a = Dsac::new(&sc.dsac, sc.net, &sc.nets, obs_dim, act_dim, seed, noise_seed)?;
-            (Box::new(a), sc.dsac.loop_config())
+            (Box::new(a), sc.dsac.loop_)
         }
         AlgoKind::Sac => {
             let a = Sac::new(&sc.sac, sc.net, &sc.nets, obs_dim, act_dim, seed, noise_seed)?;
-            (Box::new(a), sc.sac.loop_config())
+            (Box::new(a), sc.sac.loop_)
         }
         AlgoKind::Td3 => {
             let a = Td3::new(&sc.td3, sc.net, &sc.nets, obs_dim, act_dim, seed, noise_seed)?;
-            (Box::new(a), sc.td3.loop_config())
+            (Box::new(a), sc.td3.loop_)
         }
     })
 }
@@ -461,7 +463,9 @@ pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<Trai
         0,
     );
     let (mut agent, lc) = make_agent(sc, obs_dim, act_dim)?;
-    let names = agent.metric_names();
+    let mut last_metrics = agent.metric_columns();
+    let column_names = last_metrics.names();
+    let names = &column_names[..];
     let head = agent.actor().head();
     let stateless = sc.eval.stateless && agent.actor().state_dim() > 0;
     // Model-free algorithms do not store the true simulator state (state_dim 0).
@@ -487,7 +491,6 @@ pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<Trai
     };
 
     let (mut t, mut updates) = (0u64, 0u64);
-    let mut last_metrics = vec![f64::NAN; names.len()];
     // Updates wait until the buffer holds this many transitions (more after a resume without
     // the saved buffer: it refills first, like a fresh warm-up).
     let mut min_replay = 1usize;
@@ -501,12 +504,9 @@ pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<Trai
         replay_rng = rng("replay_rng")?;
         t = r.step;
         updates = s["updates"].as_u64().unwrap_or(0);
-        for (m, v) in last_metrics
-            .iter_mut()
-            .zip(s["last_metrics"].as_array().into_iter().flatten())
-        {
-            *m = v.as_f64().unwrap_or(f64::NAN);
-        }
+        let saved: Vec<Option<f64>> = serde_json::from_value(s["last_metrics"].clone())
+            .map_err(|e| Error::config(format!("resume state: last_metrics: {e}")))?;
+        last_metrics.restore(&saved).map_err(Error::config)?;
         match s["replay"].as_object() {
             Some(o) => {
                 let file = dir.join(CHECKPOINT_DIR).join(replay_file(t));
@@ -615,15 +615,9 @@ pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<Trai
             }
             let m = agent.update(&batch)?;
             updates += 1;
-            for (i, v) in m.iter().enumerate() {
-                if v.is_nan() {
-                    continue;
-                }
-                if !v.is_finite() {
-                    return Err(diverged(names[i], *v, s));
-                }
-                last_metrics[i] = *v;
-            }
+            last_metrics
+                .keep_latest(&m)
+                .map_err(|(name, v)| diverged(name, v, s))?;
         }
 
         let eval_due = t0 / interval != t / interval || t == sc.steps;
@@ -664,7 +658,7 @@ pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<Trai
                 "updates": updates,
                 "wall_s": rec.elapsed_s(),
                 "best_tar": finite(rec.best_tar()),
-                "last_metrics": last_metrics.iter().map(|v| finite(*v)).collect::<Vec<_>>(),
+                "last_metrics": last_metrics.saved(),
                 "explore_rng": rng_to_json(&explore_rng),
                 "replay_rng": rng_to_json(&replay_rng),
                 "agent": agent.extra_state(),

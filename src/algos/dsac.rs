@@ -33,28 +33,35 @@
 
 use std::collections::HashMap;
 
-use candle_core::{D, DType, Device, Tensor, Var};
-use candle_nn::{Init, VarMap};
+use candle_core::{D, DType, Tensor};
+use candle_nn::VarMap;
 use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize};
 
+use super::metrics::Metrics;
 use super::offpolicy::{
-    ActorOptim, ActorState, LoopConfig, OffPolicyAgent, TwinCritic, backward_detached, check_finite,
-    check_loop, check_lr, check_nonneg, check_positive, check_unit, normal_tensor, restore_adam,
-    restore_vars, rng_extra, rng_from_extra, save_adam, scalar, tanh_gauss, u64_from_extra,
-    var_tensors,
+    ActorOptim, OffPolicyAgent, TwinCritic, agent_tensors, backward_detached, normal_tensor,
+    restore_agent_tensors, tanh_gauss,
 };
 use super::replay::Batch;
-use super::{hard_copy, soft_update};
+use super::saved::{self, RngState};
+use super::settings::{
+    ActorState, LoopConfig, check_delay, check_finite, check_lr, check_nonneg, check_positive,
+    check_unit,
+};
+use super::temperature::Temperature;
+use super::vars::{counter_tensor, hard_copy, scalar, soft_update};
 use crate::Result;
 use crate::nets::layers::{Activation, softplus};
 use crate::nets::{Actor, Head, NetKind, NetsConfig, build_actor};
 use crate::optim::Adam;
 use crate::params::{seeded_var_builder, vars_with_prefix};
 
+/// Unknown keys are refused (naming the valid ones) by the loop part, which reads every key
+/// the fields here do not take ([`LoopConfig::deserialize_over`]).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
+#[serde(default)]
 pub struct DsacConfig {
     /// Discount γ (Table 10: 0.99).
     pub gamma: f64,
@@ -87,28 +94,9 @@ pub struct DsacConfig {
     /// Multiply training rewards by this (GOPS' DSAC-T MuJoCo example: 0.2; the DSAC-T
     /// repository and the paper: 1). Evaluation returns are never scaled.
     pub reward_scale: f64,
-    /// Minibatch size (Table 10: 256).
-    pub batch_size: usize,
-    /// Replay capacity (Table 10: 1e6).
-    pub buffer_size: usize,
-    /// Environment steps before the first update (Table 10 "buffer warm-up size": 1e4). During
-    /// warm-up the initial policy's stochastic actions are used (GOPS), unless `random_steps`.
-    pub warmup_steps: u64,
-    /// Steps with uniform random actions at the start (Table 10 "initial random interaction
-    /// steps": 0).
-    pub random_steps: u64,
-    /// Environment steps per gradient update. Default 1: the paper's 1M training steps read as
-    /// 1M updates within 1M environment steps. Table 10's literal ratio is 8 interaction steps
-    /// per iteration with 1 update (docs/algorithms.md has both readings).
-    pub env_steps_per_update: u64,
-    /// Recurrent actor state (SmODE, LTC) in updates: `stored` starts the actor from the state
-    /// the acting policy held at each replayed observation (R2D2's stored state), `zero` from
-    /// the zero state for every sample (paper §3.1). docs/algorithms.md.
-    pub actor_state: ActorState,
-    /// With `stored`: re-run the current actor (no gradient) over up to this many preceding
-    /// observations of the same episode, from the state stored at the first of them, to refresh
-    /// the stale stored state (R2D2's burn-in; 0: use the stored state as it is).
-    pub burn_in: usize,
+    /// The loop's keys (`dsac.batch_size`, `dsac.warmup_steps`, ...); values in `Default`.
+    #[serde(flatten, deserialize_with = "dsac_loop")]
+    pub loop_: LoopConfig,
 }
 
 impl Default for DsacConfig {
@@ -130,30 +118,33 @@ impl Default for DsacConfig {
             eps: 0.1,
             target_noise_clip: 3.0,
             reward_scale: 1.0,
-            batch_size: 256,
-            buffer_size: 1_000_000,
-            warmup_steps: 10_000,
-            random_steps: 0,
-            env_steps_per_update: 1,
-            actor_state: ActorState::Stored,
-            burn_in: 0,
+            loop_: LoopConfig {
+                // Table 10: minibatch 256, replay capacity 1e6.
+                batch_size: 256,
+                buffer_size: 1_000_000,
+                // Table 10 "buffer warm-up size": 1e4. During warm-up the initial policy's
+                // stochastic actions are used (GOPS), unless `random_steps`.
+                warmup_steps: 10_000,
+                // Table 10 "initial random interaction steps": 0.
+                random_steps: 0,
+                // 1: the paper's 1M training steps read as 1M updates within 1M environment
+                // steps. Table 10's literal ratio is 8 interaction steps per iteration with 1
+                // update (docs/algorithms.md has both readings).
+                env_steps_per_update: 1,
+                actor_state: ActorState::Stored,
+                burn_in: 0,
+            },
         }
     }
 }
 
-impl DsacConfig {
-    pub fn loop_config(&self) -> LoopConfig {
-        LoopConfig {
-            buffer_size: self.buffer_size,
-            batch_size: self.batch_size,
-            warmup_steps: self.warmup_steps,
-            random_steps: self.random_steps,
-            env_steps_per_update: self.env_steps_per_update,
-            actor_state: self.actor_state,
-            burn_in: self.burn_in,
-        }
-    }
+/// `dsac` loop keys absent from a scenario keep [`DsacConfig::default`]'s values.
+fn dsac_loop<'de, D: Deserializer<'de>>(d: D) -> std::result::Result<LoopConfig, D::Error> {
+    let defaults = DsacConfig::default();
+    LoopConfig::deserialize_over(d, "dsac", defaults.loop_, &defaults)
+}
 
+impl DsacConfig {
     pub fn validate(&self) -> std::result::Result<(), String> {
         check_unit("dsac.gamma", self.gamma)?;
         check_unit("dsac.tau", self.tau)?;
@@ -165,18 +156,13 @@ impl DsacConfig {
         if let Some(h) = self.target_entropy {
             check_finite("dsac.target_entropy", h)?;
         }
-        if self.policy_delay == 0 || self.policy_delay > 1000 {
-            return Err(format!(
-                "dsac.policy_delay must be between 1 and 1000 (got {})",
-                self.policy_delay
-            ));
-        }
+        check_delay("dsac.policy_delay", self.policy_delay)?;
         crate::nets::check_sizes("dsac.critic_hidden", &self.critic_hidden)?;
         check_positive("dsac.clip_sigmas", self.clip_sigmas)?;
         check_positive("dsac.eps", self.eps)?;
         check_nonneg("dsac.target_noise_clip", self.target_noise_clip)?;
         check_positive("dsac.reward_scale", self.reward_scale)?;
-        check_loop("dsac", &self.loop_config())
+        self.loop_.validate("dsac")
     }
 }
 
@@ -273,17 +259,56 @@ pub fn mean_and_std(z: &Tensor) -> candle_core::Result<(Tensor, Tensor)> {
 // The agent
 // ---------------------------------------------------------------------------------------------
 
-pub const METRICS: &[&str] = &[
-    "critic_loss",
-    "q_mean",
-    "sigma_mean",
-    "sigma_bar1",
-    "sigma_bar2",
-    "actor_loss",
-    "alpha",
-    "entropy",
-    "penalty",
-];
+/// What one DSAC-T update reports, in its progress.csv column order. NaN: not computed by this
+/// update (the actor and entropy terms between policy steps).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DsacMetrics {
+    /// L_Z (its gradient is the point; the value itself is meaningless).
+    pub critic_loss: f64,
+    /// Mean of Q_1(s, a) over the batch.
+    pub q_mean: f64,
+    /// Mean of σ_1(s, a) over the batch.
+    pub sigma_mean: f64,
+    /// σ̄_1, σ̄_2.
+    pub sigma_bar1: f64,
+    pub sigma_bar2: f64,
+    /// mean[α ℓ̃ − min_i Q_i(s, ã)] (without the penalty).
+    pub actor_loss: f64,
+    /// α used by this update.
+    pub alpha: f64,
+    /// −mean ℓ̃.
+    pub entropy: f64,
+    /// The actor's penalty (SmODE's λ terms; 0 for most nets).
+    pub penalty: f64,
+}
+
+impl DsacMetrics {
+    pub const UNSET: DsacMetrics = DsacMetrics {
+        critic_loss: f64::NAN,
+        q_mean: f64::NAN,
+        sigma_mean: f64::NAN,
+        sigma_bar1: f64::NAN,
+        sigma_bar2: f64::NAN,
+        actor_loss: f64::NAN,
+        alpha: f64::NAN,
+        entropy: f64::NAN,
+        penalty: f64::NAN,
+    };
+
+    pub fn named(&self) -> Metrics {
+        Metrics::new(vec![
+            ("critic_loss", self.critic_loss),
+            ("q_mean", self.q_mean),
+            ("sigma_mean", self.sigma_mean),
+            ("sigma_bar1", self.sigma_bar1),
+            ("sigma_bar2", self.sigma_bar2),
+            ("actor_loss", self.actor_loss),
+            ("alpha", self.alpha),
+            ("entropy", self.entropy),
+            ("penalty", self.penalty),
+        ])
+    }
+}
 
 pub struct Dsac {
     pub cfg: DsacConfig,
@@ -291,17 +316,28 @@ pub struct Dsac {
     actor_target: Box<dyn Actor>,
     critic: TwinCritic,
     critic_target: TwinCritic,
-    log_alpha: Var,
     /// `actor.*`, `actor_target.*`, `critic.*`, `critic_target.*`, `log_alpha`.
     pub vars: VarMap,
     actor_opt: ActorOptim,
     critic_opt: Adam,
-    alpha_opt: Adam,
+    temperature: Temperature,
     sigma_bar: Option<[f64; 2]>,
-    target_entropy: f64,
     act_dim: usize,
     iteration: u64,
     rng: ChaCha12Rng,
+}
+
+/// DSAC-T's non-tensor resume state. σ̄ is kept in f64 here: the f32 tensor copy in the
+/// checkpoint would not resume bit for bit.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DsacState {
+    iteration: u64,
+    /// None before the first update.
+    #[serde(deserialize_with = "Option::deserialize")]
+    sigma_bar: Option<[f64; 2]>,
+    /// The generator of the noise drawn inside updates.
+    rng: RngState,
 }
 
 impl Dsac {
@@ -316,41 +352,36 @@ impl Dsac {
     ) -> Result<Self> {
         let vars = VarMap::new();
         let vb = seeded_var_builder(&vars, seed, DType::F32);
-        let actor = build_actor(net, nets, obs_dim, act_dim, Head::Gaussian, vb.pp("actor"))?;
-        let actor_target = build_actor(
-            net,
-            nets,
-            obs_dim,
-            act_dim,
-            Head::Gaussian,
-            vb.pp("actor_target"),
-        )?;
+        let gauss = Head::Gaussian;
+        let actor = build_actor(net, nets, obs_dim, act_dim, gauss, vb.pp("actor"))?;
+        let actor_target = build_actor(net, nets, obs_dim, act_dim, gauss, vb.pp("actor_target"))?;
         let (h, a) = (&cfg.critic_hidden, cfg.critic_activation);
         let critic = TwinCritic::new(obs_dim + act_dim, h, 2, a, vb.pp("critic"))?;
         let critic_target = TwinCritic::new(obs_dim + act_dim, h, 2, a, vb.pp("critic_target"))?;
         hard_copy(&vars, "actor.", "actor_target.")?;
         hard_copy(&vars, "critic.", "critic_target.")?;
-        vb.get_with_hints(1, "log_alpha", Init::Const(cfg.initial_alpha.ln()))?;
-        let log_alpha = vars_with_prefix(&vars, "log_alpha")
-            .pop()
-            .expect("just created")
-            .1;
+        let target_entropy = cfg.target_entropy.unwrap_or(-(act_dim as f64));
+        let temperature = Temperature::new(
+            &vars,
+            &vb,
+            cfg.initial_alpha,
+            cfg.alpha_lr,
+            target_entropy,
+            cfg.auto_alpha,
+        )?;
         let actor_opt = ActorOptim::new(&vars, net, nets, cfg.actor_lr)?;
         let critic_opt = Adam::new(vars_with_prefix(&vars, "critic."), cfg.critic_lr)?;
-        let alpha_opt = Adam::new(vars_with_prefix(&vars, "log_alpha"), cfg.alpha_lr)?;
         Ok(Dsac {
             cfg: cfg.clone(),
             actor,
             actor_target,
             critic,
             critic_target,
-            log_alpha,
             vars,
             actor_opt,
             critic_opt,
-            alpha_opt,
+            temperature,
             sigma_bar: None,
-            target_entropy: cfg.target_entropy.unwrap_or(-(act_dim as f64)),
             act_dim,
             iteration: 0,
             rng: ChaCha12Rng::seed_from_u64(noise_seed),
@@ -358,14 +389,14 @@ impl Dsac {
     }
 
     pub fn alpha(&self) -> candle_core::Result<f64> {
-        Ok(scalar(&self.log_alpha.as_tensor().squeeze(0)?)?.exp())
+        self.temperature.alpha()
     }
 
     pub fn sigma_bar(&self) -> Option<[f64; 2]> {
         self.sigma_bar
     }
 
-    pub fn update(&mut self, b: &Batch) -> Result<Vec<f64>> {
+    pub fn update(&mut self, b: &Batch) -> Result<DsacMetrics> {
         let c = &self.cfg;
         let policy_step = self.iteration.is_multiple_of(c.policy_delay);
         self.iteration += 1;
@@ -396,17 +427,15 @@ impl Dsac {
         self.sigma_bar = Some(sigma_bar);
         let y_b = clip_target(&q, &y_z, sigma_bar, c.clip_sigmas)?;
         let loss_z = critic_loss(&q, &sigma, &y_q, &y_b, sigma_bar, c.eps)?;
-        let mut metrics = vec![
-            scalar(&loss_z)?,
-            scalar(&q.get(0)?.mean_all()?)?,
-            scalar(&sigma.get(0)?.mean_all()?)?,
-            sigma_bar[0],
-            sigma_bar[1],
-            f64::NAN,
+        let mut m = DsacMetrics {
+            critic_loss: scalar(&loss_z)?,
+            q_mean: scalar(&q.get(0)?.mean_all()?)?,
+            sigma_mean: scalar(&sigma.get(0)?.mean_all()?)?,
+            sigma_bar1: sigma_bar[0],
+            sigma_bar2: sigma_bar[1],
             alpha,
-            f64::NAN,
-            f64::NAN,
-        ];
+            ..DsacMetrics::UNSET
+        };
 
         // Actor and α (delay iterations only), from the same pre-update weights.
         let mut total = loss_z;
@@ -418,24 +447,21 @@ impl Dsac {
             let q_min = q_new.min(0)?;
             let objective = ((&logp * alpha)? - q_min)?.mean_all()?;
             let loss_pi = (&objective + &pi.penalty)?;
-            let ent_gap = (logp.detach() + self.target_entropy)?.mean_all()?;
-            let loss_alpha = (self.log_alpha.as_tensor().squeeze(0)? * ent_gap)?.neg()?;
-            metrics[5] = scalar(&objective)?;
-            metrics[7] = -scalar(&logp.mean_all()?)?;
-            metrics[8] = scalar(&pi.penalty)?;
+            let loss_alpha = self.temperature.loss(&logp)?;
+            m.actor_loss = scalar(&objective)?;
+            m.entropy = -scalar(&logp.mean_all()?)?;
+            m.penalty = scalar(&pi.penalty)?;
             total = ((total + loss_pi)? + loss_alpha)?;
         }
         let grads = backward_detached(&total, &self.vars)?;
         self.critic_opt.step(&grads)?;
         if policy_step {
             self.actor_opt.step(&grads)?;
-            if c.auto_alpha {
-                self.alpha_opt.step(&grads)?;
-            }
+            self.temperature.step(&grads)?;
             soft_update(&self.vars, "critic.", "critic_target.", c.tau)?;
             soft_update(&self.vars, "actor.", "actor_target.", c.tau)?;
         }
-        Ok(metrics)
+        Ok(m)
     }
 }
 
@@ -443,45 +469,37 @@ impl OffPolicyAgent for Dsac {
     fn actor(&self) -> &dyn Actor {
         self.actor.as_ref()
     }
-    fn metric_names(&self) -> &'static [&'static str] {
-        METRICS
+    fn metric_columns(&self) -> Metrics {
+        DsacMetrics::UNSET.named()
     }
-    fn update(&mut self, batch: &Batch) -> Result<Vec<f64>> {
-        Dsac::update(self, batch)
+    fn update(&mut self, batch: &Batch) -> Result<Metrics> {
+        Ok(Dsac::update(self, batch)?.named())
     }
     fn tensors(&self) -> candle_core::Result<HashMap<String, Tensor>> {
-        let mut out = var_tensors(&self.vars);
-        self.actor_opt.save_into(&mut out)?;
-        save_adam("opt.critic.", &self.critic_opt, &mut out)?;
-        save_adam("opt.alpha.", &self.alpha_opt, &mut out)?;
+        let mut out = agent_tensors(&self.vars, &self.actor_opt, &self.critic_opt)?;
+        self.temperature.save_into(&mut out)?;
+        // f32 copies for reading a checkpoint; resuming uses the exact ones of `extra_state`.
         if let Some(s) = self.sigma_bar {
-            out.insert(
-                "dsac.sigma_bar".into(),
-                Tensor::new(&[s[0] as f32, s[1] as f32], &Device::Cpu)?,
-            );
+            let t = Tensor::new(&[s[0] as f32, s[1] as f32], &candle_core::Device::Cpu)?;
+            out.insert("dsac.sigma_bar".into(), t);
         }
-        out.insert(
-            "dsac.iteration".into(),
-            Tensor::new(&[self.iteration as f32], &Device::Cpu)?,
-        );
+        out.insert("dsac.iteration".into(), counter_tensor(self.iteration)?);
         Ok(out)
     }
     fn extra_state(&self) -> serde_json::Value {
-        // σ̄ is kept in f64 here: the f32 tensor copy would not resume bit for bit.
-        rng_extra(
-            &self.rng,
-            serde_json::json!({ "iteration": self.iteration, "sigma_bar": self.sigma_bar }),
-        )
+        saved::to_json(&DsacState {
+            iteration: self.iteration,
+            sigma_bar: self.sigma_bar,
+            rng: RngState::of(&self.rng),
+        })
     }
     fn restore(&mut self, t: &HashMap<String, Tensor>, extra: &serde_json::Value) -> Result<()> {
-        restore_vars(&self.vars, t)?;
-        self.actor_opt.restore(t)?;
-        restore_adam("opt.critic.", &mut self.critic_opt, t)?;
-        restore_adam("opt.alpha.", &mut self.alpha_opt, t)?;
-        self.iteration = u64_from_extra(extra, "iteration")?;
-        self.sigma_bar = serde_json::from_value(extra["sigma_bar"].clone())
-            .map_err(|e| crate::Error::config(format!("resume state: dsac sigma_bar: {e}")))?;
-        self.rng = rng_from_extra(extra)?;
+        restore_agent_tensors(t, &self.vars, &mut self.actor_opt, &mut self.critic_opt)?;
+        self.temperature.restore(t)?;
+        let s: DsacState = saved::parse(extra, "agent")?;
+        self.iteration = s.iteration;
+        self.sigma_bar = s.sigma_bar;
+        self.rng = s.rng.rng("update noise")?;
         Ok(())
     }
 }

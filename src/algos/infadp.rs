@@ -19,9 +19,12 @@ use serde::{Deserialize, Serialize};
 use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
 
-use super::offpolicy::ActorOptim;
+use super::metrics::Metrics;
+use super::offpolicy::{ActorOptim, OffPolicyAgent, agent_tensors, restore_agent_tensors};
 use super::replay::Batch;
-use super::{hard_copy, soft_update};
+use super::saved::{self, RngState};
+use super::settings::{ActorState, LoopConfig};
+use super::vars::{hard_copy, scalar, soft_update};
 use crate::Result;
 use crate::envs::{Model, NoiseSpec};
 use crate::nets::layers::{Activation, Trunk, linear};
@@ -228,7 +231,42 @@ pub struct Infadp {
     penalty_scale: f64,
 }
 
-pub const METRICS: &[&str] = &["critic_loss", "actor_loss", "penalty"];
+/// What one INFADP update reports, in its progress.csv column order. Critic and actor steps
+/// alternate, so each update computes only its own half (the other is NaN).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InfadpMetrics {
+    /// L_V (policy evaluation steps).
+    pub critic_loss: f64,
+    /// −mean[G] (policy improvement steps, without the penalty).
+    pub actor_loss: f64,
+    /// The actor's penalty at o_0, before its warm-up weight.
+    pub penalty: f64,
+}
+
+impl InfadpMetrics {
+    pub const UNSET: InfadpMetrics = InfadpMetrics {
+        critic_loss: f64::NAN,
+        actor_loss: f64::NAN,
+        penalty: f64::NAN,
+    };
+
+    pub fn named(&self) -> Metrics {
+        Metrics::new(vec![
+            ("critic_loss", self.critic_loss),
+            ("actor_loss", self.actor_loss),
+            ("penalty", self.penalty),
+        ])
+    }
+}
+
+/// INFADP's non-tensor resume state: the update counter (which of the alternating steps is
+/// next) and the generator of the rollout noise.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct InfadpState {
+    iteration: u64,
+    rng: RngState,
+}
 
 impl Infadp {
     #[allow(clippy::too_many_arguments)]
@@ -350,7 +388,7 @@ impl Infadp {
         self.penalty_scale = self.cfg.penalty_scale(progress);
     }
 
-    pub fn update(&mut self, batch: &Batch) -> Result<[f64; 3]> {
+    pub fn update(&mut self, batch: &Batch) -> Result<InfadpMetrics> {
         let pev = self.iteration % 2 == 0;
         self.iteration += 1;
         if pev {
@@ -360,48 +398,40 @@ impl Infadp {
             let grads = loss.backward()?;
             self.critic_opt.step(&grads)?;
             soft_update(&self.vars, "critic.", "critic_target.", self.cfg.tau)?;
-            Ok([scalar(&loss)?, f64::NAN, f64::NAN])
+            Ok(InfadpMetrics {
+                critic_loss: scalar(&loss)?,
+                ..InfadpMetrics::UNSET
+            })
         } else {
             let (g, penalty) = self.rollout(&batch.state, &batch.obs)?;
             let objective = g.mean_all()?.neg()?;
             let loss = (&objective + (&penalty * self.penalty_scale)?)?;
             let grads = loss.backward()?;
             self.actor_opt.step(&grads)?;
-            Ok([f64::NAN, scalar(&objective)?, scalar(&penalty)?])
+            Ok(InfadpMetrics {
+                actor_loss: scalar(&objective)?,
+                penalty: scalar(&penalty)?,
+                ..InfadpMetrics::UNSET
+            })
         }
-    }
-
-    /// Every tensor needed to continue the run: variables and optimiser moments.
-    pub fn tensors(&self) -> candle_core::Result<HashMap<String, Tensor>> {
-        let mut out: HashMap<String, Tensor> = self
-            .vars
-            .data()
-            .lock()
-            .expect("varmap lock")
-            .iter()
-            .map(|(k, v)| (k.clone(), v.as_tensor().clone()))
-            .collect();
-        self.actor_opt.save_into(&mut out)?;
-        super::offpolicy::save_adam("opt.critic.", &self.critic_opt, &mut out)?;
-        Ok(out)
     }
 }
 
 /// INFADP learns from a replay buffer of true states, so the shared loop trains it: it acts with
 /// the deterministic policy plus N(0, explore_std²), stores the true state beside each
 /// observation, and follows the learning-rate schedule over the run.
-impl super::offpolicy::OffPolicyAgent for Infadp {
+impl OffPolicyAgent for Infadp {
     fn actor(&self) -> &dyn Actor {
         self.actor.as_ref()
     }
-    fn metric_names(&self) -> &'static [&'static str] {
-        METRICS
+    fn metric_columns(&self) -> Metrics {
+        InfadpMetrics::UNSET.named()
     }
-    fn update(&mut self, batch: &Batch) -> crate::Result<Vec<f64>> {
-        Ok(Infadp::update(self, batch)?.to_vec())
+    fn update(&mut self, batch: &Batch) -> Result<Metrics> {
+        Ok(Infadp::update(self, batch)?.named())
     }
     fn tensors(&self) -> candle_core::Result<HashMap<String, Tensor>> {
-        Infadp::tensors(self)
+        agent_tensors(&self.vars, &self.actor_opt, &self.critic_opt)
     }
     fn explore_std(&self) -> f64 {
         self.cfg.explore_std
@@ -413,22 +443,16 @@ impl super::offpolicy::OffPolicyAgent for Infadp {
         true
     }
     fn extra_state(&self) -> serde_json::Value {
-        super::offpolicy::rng_extra(&self.rng, serde_json::json!({ "iteration": self.iteration }))
+        saved::to_json(&InfadpState {
+            iteration: self.iteration,
+            rng: RngState::of(&self.rng),
+        })
     }
-    fn restore(
-        &mut self,
-        t: &HashMap<String, Tensor>,
-        extra: &serde_json::Value,
-    ) -> crate::Result<()> {
-        use super::offpolicy::{restore_adam, restore_vars, rng_from_extra, u64_from_extra};
-        restore_vars(&self.vars, t)?;
-        self.actor_opt.restore(t)?;
-        restore_adam("opt.critic.", &mut self.critic_opt, t)?;
-        self.iteration = u64_from_extra(extra, "iteration")?;
-        // Checkpoints from before rollout noise existed hold no generator; they never drew.
-        if !extra["rng"].is_null() || self.cfg.rollout_noise {
-            self.rng = rng_from_extra(extra)?;
-        }
+    fn restore(&mut self, t: &HashMap<String, Tensor>, extra: &serde_json::Value) -> Result<()> {
+        restore_agent_tensors(t, &self.vars, &mut self.actor_opt, &mut self.critic_opt)?;
+        let s: InfadpState = saved::parse(extra, "agent")?;
+        self.iteration = s.iteration;
+        self.rng = s.rng.rng("update noise")?;
         Ok(())
     }
 }
@@ -444,8 +468,8 @@ impl InfadpConfig {
         }
     }
 
-    pub fn loop_config(&self) -> super::offpolicy::LoopConfig {
-        super::offpolicy::LoopConfig {
+    pub fn loop_config(&self) -> LoopConfig {
+        LoopConfig {
             buffer_size: self.buffer_size,
             batch_size: self.batch_size,
             warmup_steps: self.warmup_steps,
@@ -453,14 +477,10 @@ impl InfadpConfig {
             random_steps: 0,
             env_steps_per_update: self.env_steps_per_update,
             // INFADP's rollout has its own state protocol (`rollout_state`).
-            actor_state: super::offpolicy::ActorState::Zero,
+            actor_state: ActorState::Zero,
             burn_in: 0,
         }
     }
-}
-
-fn scalar(t: &Tensor) -> candle_core::Result<f64> {
-    t.to_dtype(DType::F64)?.to_scalar::<f64>()
 }
 
 #[cfg(test)]

@@ -1,38 +1,41 @@
-//! The model-free off-policy loop (DSAC-T, SAC, TD3) and the pieces those algorithms share:
-//! a batched twin critic, the tanh-squashed Gaussian, seeded noise tensors, actor optimisers.
+//! What the model-free off-policy algorithms (DSAC-T, SAC, TD3) share, and the interface
+//! through which the trainer drives every algorithm:
 //!
-//! Loop (GOPS `OffSerialTrainer` semantics, paper Table 10): each environment step acts with the
-//! current policy's *stochastic* action (Gaussian heads: a = tanh(mean + std·ε); deterministic
-//! heads: clip(a + N(0, σ²), −1, 1)), or with a uniform random action during the first
-//! `random_steps`; stores (o, a, r, o', terminated) in the replay buffer (a time-limit truncation
-//! is stored as not-done, so the target bootstraps through it); after `warmup_steps` it does one
-//! gradient update every `env_steps_per_update` steps (Table 10: 8 interaction steps and 1 update
-//! per iteration for DSAC). Every `eval.interval` steps the deterministic policy is evaluated
-//! with [`metrics::evaluate`](crate::metrics::evaluate) and `progress.csv` gets a row; the
-//! `last` and `best` checkpoints are written then.
+//! * building blocks: [`TwinCritic`] (both Q networks as one batched MLP), [`tanh_gauss`] (the
+//!   reparameterised TanhGauss sample), [`normal_tensor`] (seeded noise), [`backward_detached`],
+//!   [`ActorOptim`] (the actor's optimisers, per parameter group), [`agent_tensors`] /
+//!   [`restore_agent_tensors`] (an agent's checkpoint tensors);
+//! * [`OffPolicyAgent`], what the loop of [`crate::trainer`] calls: act, update on a replayed
+//!   batch, save and restore; with [`explore_action`] (how the loop acts) and [`burn_in`] (how
+//!   it refreshes stored recurrent states before an update).
+//!
+//! The loop itself (GOPS `OffSerialTrainer` semantics, paper Table 10) is `crate::trainer`;
+//! its settings are [`super::settings::LoopConfig`]. Elsewhere: [`super::temperature`] (SAC
+//! and DSAC-T's α), [`super::vars`] (named variables and optimiser state), [`super::saved`]
+//! (typed resume state), [`super::metrics`] (named update metrics).
 //!
 //! Recurrent actors (SmODE, LTC): while acting, the state is carried from step to step and reset
 //! to zero at every episode start; during the uniform random steps the actor is not run, so its
 //! state starts from zero at the first policy step. With `actor_state: stored` (the default) the
 //! buffer keeps the state the policy read and produced at each step, and updates start from it,
-//! optionally refreshed by a burn-in over the episode's preceding observations; with
+//! optionally refreshed by [`burn_in`] over the episode's preceding observations; with
 //! `actor_state: zero` (paper §3.1) updates use the zero state for every sample.
 
 use std::collections::HashMap;
 
-use candle_core::{D, DType, Device, Tensor};
+use candle_core::{D, Device, Tensor};
 use candle_nn::{Init, VarBuilder, VarMap};
 use rand_chacha::ChaCha12Rng;
 use rand_distr::{Distribution, Normal, StandardNormal};
 
-use serde::{Deserialize, Serialize};
-
+use super::metrics::Metrics;
 use super::replay::{Batch, History};
+use super::vars::{restore_adam, restore_vars, save_adam, var_tensors};
 use crate::nets::layers::{Activation, is_buffer};
 use crate::nets::{Actor, Head, NetKind, NetsConfig};
 use crate::optim::Adam;
 use crate::params::vars_with_prefix;
-use crate::{Error, Result};
+use crate::Result;
 
 
 // ---------------------------------------------------------------------------------------------
@@ -221,112 +224,29 @@ impl ActorOptim {
     }
 }
 
-/// Adam moments under `<prefix><param>.adam_m|v` and the step count under `<prefix>step`.
-pub fn save_adam(
-    prefix: &str,
-    opt: &Adam,
-    out: &mut HashMap<String, Tensor>,
-) -> candle_core::Result<()> {
-    let (m, t) = opt.state();
-    for (k, v) in m {
-        out.insert(format!("{prefix}{k}"), v);
-    }
-    out.insert(
-        format!("{prefix}step"),
-        Tensor::new(&[t as f32], &Device::Cpu)?,
-    );
-    Ok(())
+/// The tensors every agent checkpoints: all its variables (networks, targets, log α), its
+/// actor's optimisers and its critic's Adam (under `opt.critic.`). Inverse:
+/// [`restore_agent_tensors`].
+pub fn agent_tensors(
+    vars: &VarMap,
+    actor_opt: &ActorOptim,
+    critic_opt: &Adam,
+) -> candle_core::Result<HashMap<String, Tensor>> {
+    let mut out = var_tensors(vars);
+    actor_opt.save_into(&mut out)?;
+    save_adam("opt.critic.", critic_opt, &mut out)?;
+    Ok(out)
 }
 
-/// Inverse of [`save_adam`].
-pub fn restore_adam(prefix: &str, opt: &mut Adam, saved: &HashMap<String, Tensor>) -> Result<()> {
-    let moments: HashMap<String, Tensor> = saved
-        .iter()
-        .filter_map(|(k, v)| k.strip_prefix(prefix).map(|k| (k.to_string(), v.clone())))
-        .collect();
-    let step = saved
-        .get(&format!("{prefix}step"))
-        .ok_or_else(|| Error::config(format!("resume state lacks {prefix}step")))?;
-    // Stored as f32: exact for step counts below 2^24 (16.7 million updates).
-    let t = scalar(&step.flatten_all()?.get(0)?)?.round() as u64;
-    opt.load_state(&moments, t)
-        .map_err(|e| Error::config(format!("resume state: {e}")))
-}
-
-/// Copy every variable of `vars` from `saved` (same names and shapes).
-pub fn restore_vars(vars: &VarMap, saved: &HashMap<String, Tensor>) -> Result<()> {
-    let data = vars.data().lock().expect("varmap lock");
-    for (name, var) in data.iter() {
-        let t = saved.get(name).ok_or_else(|| {
-            Error::config(format!(
-                "resume state lacks tensor {name}; the checkpoint was made by another network"
-            ))
-        })?;
-        if t.dims() != var.dims() {
-            return Err(Error::config(format!(
-                "resume state: tensor {name} has shape {:?} in the checkpoint but {:?} in the network",
-                t.dims(),
-                var.dims()
-            )));
-        }
-        var.set(&t.to_dtype(var.dtype())?)?;
-    }
-    Ok(())
-}
-
-/// The update-noise generator in an agent's extra state.
-pub fn rng_extra(rng: &ChaCha12Rng, extra: serde_json::Value) -> serde_json::Value {
-    let mut v = extra;
-    v["rng"] = crate::params::rng_to_json(rng);
-    v
-}
-
-pub fn rng_from_extra(extra: &serde_json::Value) -> Result<ChaCha12Rng> {
-    crate::params::rng_from_json(&extra["rng"], "update noise").map_err(Error::config)
-}
-
-pub fn u64_from_extra(extra: &serde_json::Value, key: &str) -> Result<u64> {
-    extra[key]
-        .as_u64()
-        .ok_or_else(|| Error::config(format!("resume state lacks {key}")))
-}
-
-/// Every variable of `vars` by name.
-pub fn var_tensors(vars: &VarMap) -> HashMap<String, Tensor> {
-    vars.data()
-        .lock()
-        .expect("varmap lock")
-        .iter()
-        .map(|(k, v)| (k.clone(), v.as_tensor().clone()))
-        .collect()
-}
-
-pub fn scalar(t: &Tensor) -> candle_core::Result<f64> {
-    t.to_dtype(DType::F64)?.to_scalar::<f64>()
-}
-
-/// Settings of the loop that every off-policy config carries.
-#[derive(Debug, Clone, Copy)]
-pub struct LoopConfig {
-    pub buffer_size: usize,
-    pub batch_size: usize,
-    pub warmup_steps: u64,
-    pub random_steps: u64,
-    pub env_steps_per_update: u64,
-    pub actor_state: ActorState,
-    pub burn_in: usize,
-}
-
-/// Which recurrent actor state the updates start from.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-pub enum ActorState {
-    /// The zero state for every sample (paper §3.1): the updates train the memoryless function
-    /// o ↦ π(o, 0), while rollouts carry the state.
-    Zero,
-    /// The state the acting policy held, stored with each transition (R2D2): updates train the
-    /// policy that is deployed, filter lag and memory included.
-    Stored,
+pub fn restore_agent_tensors(
+    saved: &HashMap<String, Tensor>,
+    vars: &VarMap,
+    actor_opt: &mut ActorOptim,
+    critic_opt: &mut Adam,
+) -> Result<()> {
+    restore_vars(vars, saved)?;
+    actor_opt.restore(saved)?;
+    restore_adam("opt.critic.", critic_opt, saved)
 }
 
 /// Refresh `batch.hid` and `batch.next_hid` by running `actor` (no gradient) over each sample's
@@ -349,10 +269,11 @@ pub fn burn_in(actor: &dyn Actor, batch: &mut Batch, hist: &History) -> candle_c
 /// What the loop needs from an algorithm.
 pub trait OffPolicyAgent {
     fn actor(&self) -> &dyn Actor;
-    /// Names of the values [`OffPolicyAgent::update`] returns (progress.csv columns).
-    fn metric_names(&self) -> &'static [&'static str];
+    /// The metrics [`OffPolicyAgent::update`] reports, every value NaN: the progress.csv
+    /// columns, before any update.
+    fn metric_columns(&self) -> Metrics;
     /// One gradient update; NaN for a metric not computed this time (e.g. delayed actor).
-    fn update(&mut self, batch: &Batch) -> Result<Vec<f64>>;
+    fn update(&mut self, batch: &Batch) -> Result<Metrics>;
     /// Every tensor needed to continue the run: variables, optimiser moments, running statistics.
     fn tensors(&self) -> candle_core::Result<HashMap<String, Tensor>>;
     /// Std of the Gaussian exploration noise for deterministic heads (TD3).
@@ -366,7 +287,8 @@ pub trait OffPolicyAgent {
         false
     }
     /// State that is not a tensor, exactly (update counters, f64 statistics, the generator of
-    /// the noise drawn inside updates), for resuming.
+    /// the noise drawn inside updates), for resuming: JSON of the agent's own typed state
+    /// ([`super::saved`]).
     fn extra_state(&self) -> serde_json::Value;
     /// Continue from a checkpoint: every tensor [`OffPolicyAgent::tensors`] wrote and the
     /// [`OffPolicyAgent::extra_state`].
@@ -408,82 +330,3 @@ pub fn explore_action(
         }
     }
 }
-
-// ---------------------------------------------------------------------------------------------
-// Validation helpers (messages name the key, e.g. `dsac.batch_size must be ...`)
-// ---------------------------------------------------------------------------------------------
-
-pub(crate) fn check_unit(key: &str, v: f64) -> std::result::Result<(), String> {
-    if v.is_finite() && (0.0..=1.0).contains(&v) {
-        Ok(())
-    } else {
-        Err(format!("{key} must be in [0, 1] (got {v})"))
-    }
-}
-
-pub(crate) fn check_lr(key: &str, v: f64) -> std::result::Result<(), String> {
-    if v.is_finite() && v > 0.0 && v < 1.0 {
-        Ok(())
-    } else {
-        Err(format!("{key} must be in (0, 1) (got {v})"))
-    }
-}
-
-pub(crate) fn check_positive(key: &str, v: f64) -> std::result::Result<(), String> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(format!("{key} must be a finite number > 0 (got {v})"))
-    }
-}
-
-pub(crate) fn check_nonneg(key: &str, v: f64) -> std::result::Result<(), String> {
-    if v.is_finite() && v >= 0.0 {
-        Ok(())
-    } else {
-        Err(format!("{key} must be a finite number >= 0 (got {v})"))
-    }
-}
-
-pub(crate) fn check_finite(key: &str, v: f64) -> std::result::Result<(), String> {
-    if v.is_finite() {
-        Ok(())
-    } else {
-        Err(format!("{key} must be finite (got {v})"))
-    }
-}
-
-/// The loop settings shared by the three configs.
-pub(crate) fn check_loop(algo: &str, l: &LoopConfig) -> std::result::Result<(), String> {
-    if l.batch_size == 0 || l.batch_size > 1 << 20 {
-        return Err(format!(
-            "{algo}.batch_size must be between 1 and 1048576 (got {})",
-            l.batch_size
-        ));
-    }
-    if l.buffer_size == 0 || l.buffer_size > 50_000_000 {
-        return Err(format!(
-            "{algo}.buffer_size must be between 1 and 5e7 (got {})",
-            l.buffer_size
-        ));
-    }
-    if l.burn_in > 1000 {
-        return Err(format!(
-            "{algo}.burn_in must be at most 1000 (got {})",
-            l.burn_in
-        ));
-    }
-    if l.burn_in > 0 && l.actor_state == ActorState::Zero {
-        return Err(format!(
-            "{algo}.burn_in needs {algo}.actor_state: stored (the zero-state protocol has no stored state to burn in from)"
-        ));
-    }
-    if l.env_steps_per_update == 0 || l.env_steps_per_update > 1_000_000 {
-        return Err(format!(
-            "{algo}.env_steps_per_update must be between 1 and 1e6 (got {})",
-            l.env_steps_per_update
-        ));
-    }
-    Ok(())
-}
-

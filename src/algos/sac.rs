@@ -14,27 +14,34 @@
 
 use std::collections::HashMap;
 
-use candle_core::{DType, Tensor, Var};
-use candle_nn::{Init, VarMap};
+use candle_core::{DType, Tensor};
+use candle_nn::VarMap;
 use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize};
 
+use super::metrics::Metrics;
 use super::offpolicy::{
-    ActorOptim, ActorState, LoopConfig, OffPolicyAgent, TwinCritic, backward_detached, check_finite,
-    check_loop, check_lr, check_positive, check_unit, normal_tensor, restore_adam, restore_vars,
-    rng_extra, rng_from_extra, save_adam, scalar, tanh_gauss, var_tensors,
+    ActorOptim, OffPolicyAgent, TwinCritic, agent_tensors, backward_detached, normal_tensor,
+    restore_agent_tensors, tanh_gauss,
 };
 use super::replay::Batch;
-use super::{hard_copy, soft_update};
+use super::saved::{self, RngState};
+use super::settings::{
+    ActorState, LoopConfig, check_finite, check_lr, check_positive, check_unit,
+};
+use super::temperature::Temperature;
+use super::vars::{hard_copy, scalar, soft_update};
 use crate::Result;
 use crate::nets::layers::Activation;
 use crate::nets::{Actor, Head, NetKind, NetsConfig, build_actor};
 use crate::optim::Adam;
 use crate::params::{seeded_var_builder, vars_with_prefix};
 
+/// Unknown keys are refused (naming the valid ones) by the loop part, which reads every key
+/// the fields here do not take ([`LoopConfig::deserialize_over`]).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
+#[serde(default)]
 pub struct SacConfig {
     pub gamma: f64,
     /// Polyak rate of the target critics (every update).
@@ -50,22 +57,9 @@ pub struct SacConfig {
     pub critic_hidden: Vec<usize>,
     pub critic_activation: Activation,
     pub reward_scale: f64,
-    pub batch_size: usize,
-    pub buffer_size: usize,
-    /// Environment steps before the first update.
-    pub warmup_steps: u64,
-    /// Uniform random actions for this many first steps (SpinningUp `start_steps`: 10000).
-    pub random_steps: u64,
-    /// Environment steps per gradient update (SAC: 1).
-    pub env_steps_per_update: u64,
-    /// Recurrent actor state (SmODE, LTC) in updates: `stored` starts the actor from the state
-    /// the acting policy held at each replayed observation (R2D2's stored state), `zero` from
-    /// the zero state for every sample (paper §3.1). docs/algorithms.md.
-    pub actor_state: ActorState,
-    /// With `stored`: re-run the current actor (no gradient) over up to this many preceding
-    /// observations of the same episode, from the state stored at the first of them, to refresh
-    /// the stale stored state (R2D2's burn-in; 0: use the stored state as it is).
-    pub burn_in: usize,
+    /// The loop's keys (`sac.batch_size`, `sac.warmup_steps`, ...); values in `Default`.
+    #[serde(flatten, deserialize_with = "sac_loop")]
+    pub loop_: LoopConfig,
 }
 
 impl Default for SacConfig {
@@ -82,30 +76,28 @@ impl Default for SacConfig {
             critic_hidden: vec![256, 256],
             critic_activation: Activation::Relu,
             reward_scale: 1.0,
-            batch_size: 256,
-            buffer_size: 1_000_000,
-            warmup_steps: 10_000,
-            random_steps: 10_000,
-            env_steps_per_update: 1,
-            actor_state: ActorState::Stored,
-            burn_in: 0,
+            loop_: LoopConfig {
+                batch_size: 256,
+                buffer_size: 1_000_000,
+                warmup_steps: 10_000,
+                // Uniform random actions first (SpinningUp `start_steps`: 10000).
+                random_steps: 10_000,
+                // One update per environment step (SAC).
+                env_steps_per_update: 1,
+                actor_state: ActorState::Stored,
+                burn_in: 0,
+            },
         }
     }
 }
 
-impl SacConfig {
-    pub fn loop_config(&self) -> LoopConfig {
-        LoopConfig {
-            buffer_size: self.buffer_size,
-            batch_size: self.batch_size,
-            warmup_steps: self.warmup_steps,
-            random_steps: self.random_steps,
-            env_steps_per_update: self.env_steps_per_update,
-            actor_state: self.actor_state,
-            burn_in: self.burn_in,
-        }
-    }
+/// `sac` loop keys absent from a scenario keep [`SacConfig::default`]'s values.
+fn sac_loop<'de, D: Deserializer<'de>>(d: D) -> std::result::Result<LoopConfig, D::Error> {
+    let defaults = SacConfig::default();
+    LoopConfig::deserialize_over(d, "sac", defaults.loop_, &defaults)
+}
 
+impl SacConfig {
     pub fn validate(&self) -> std::result::Result<(), String> {
         check_unit("sac.gamma", self.gamma)?;
         check_unit("sac.tau", self.tau)?;
@@ -118,7 +110,7 @@ impl SacConfig {
         }
         crate::nets::check_sizes("sac.critic_hidden", &self.critic_hidden)?;
         check_positive("sac.reward_scale", self.reward_scale)?;
-        check_loop("sac", &self.loop_config())
+        self.loop_.validate("sac")
     }
 }
 
@@ -143,28 +135,64 @@ pub fn twin_mse(q: &Tensor, y: &Tensor) -> candle_core::Result<Tensor> {
         .sum_all()
 }
 
-pub const METRICS: &[&str] = &[
-    "critic_loss",
-    "q_mean",
-    "actor_loss",
-    "alpha",
-    "entropy",
-    "penalty",
-];
+/// What one SAC update reports, in its progress.csv column order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SacMetrics {
+    /// L_Q.
+    pub critic_loss: f64,
+    /// Mean of Q_1(s, a) over the batch.
+    pub q_mean: f64,
+    /// mean[α ℓ̃ − min_i Q_i(s, ã)] (without the penalty).
+    pub actor_loss: f64,
+    /// α used by this update.
+    pub alpha: f64,
+    /// −mean ℓ̃.
+    pub entropy: f64,
+    /// The actor's penalty (SmODE's λ terms; 0 for most nets).
+    pub penalty: f64,
+}
+
+impl SacMetrics {
+    pub const UNSET: SacMetrics = SacMetrics {
+        critic_loss: f64::NAN,
+        q_mean: f64::NAN,
+        actor_loss: f64::NAN,
+        alpha: f64::NAN,
+        entropy: f64::NAN,
+        penalty: f64::NAN,
+    };
+
+    pub fn named(&self) -> Metrics {
+        Metrics::new(vec![
+            ("critic_loss", self.critic_loss),
+            ("q_mean", self.q_mean),
+            ("actor_loss", self.actor_loss),
+            ("alpha", self.alpha),
+            ("entropy", self.entropy),
+            ("penalty", self.penalty),
+        ])
+    }
+}
 
 pub struct Sac {
     pub cfg: SacConfig,
     pub actor: Box<dyn Actor>,
     critic: TwinCritic,
     critic_target: TwinCritic,
-    log_alpha: Var,
+    /// `actor.*`, `critic.*`, `critic_target.*`, `log_alpha`.
     pub vars: VarMap,
     actor_opt: ActorOptim,
     critic_opt: Adam,
-    alpha_opt: Adam,
-    target_entropy: f64,
+    temperature: Temperature,
     act_dim: usize,
     rng: ChaCha12Rng,
+}
+
+/// SAC's non-tensor resume state: the generator of the noise drawn inside updates.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SacState {
+    rng: RngState,
 }
 
 impl Sac {
@@ -184,38 +212,35 @@ impl Sac {
         let critic = TwinCritic::new(obs_dim + act_dim, h, 1, a, vb.pp("critic"))?;
         let critic_target = TwinCritic::new(obs_dim + act_dim, h, 1, a, vb.pp("critic_target"))?;
         hard_copy(&vars, "critic.", "critic_target.")?;
-        vb.get_with_hints(1, "log_alpha", Init::Const(cfg.initial_alpha.ln()))?;
-        let log_alpha = vars_with_prefix(&vars, "log_alpha")
-            .pop()
-            .expect("just created")
-            .1;
+        let target_entropy = cfg.target_entropy.unwrap_or(-(act_dim as f64));
+        let temperature = Temperature::new(
+            &vars,
+            &vb,
+            cfg.initial_alpha,
+            cfg.alpha_lr,
+            target_entropy,
+            cfg.auto_alpha,
+        )?;
         let actor_opt = ActorOptim::new(&vars, net, nets, cfg.actor_lr)?;
         let critic_opt = Adam::new(vars_with_prefix(&vars, "critic."), cfg.critic_lr)?;
-        let alpha_opt = Adam::new(vars_with_prefix(&vars, "log_alpha"), cfg.alpha_lr)?;
         Ok(Sac {
             cfg: cfg.clone(),
             actor,
             critic,
             critic_target,
-            log_alpha,
             vars,
             actor_opt,
             critic_opt,
-            alpha_opt,
-            target_entropy: cfg.target_entropy.unwrap_or(-(act_dim as f64)),
+            temperature,
             act_dim,
             rng: ChaCha12Rng::seed_from_u64(noise_seed),
         })
     }
 
-    fn alpha(&self) -> candle_core::Result<f64> {
-        Ok(scalar(&self.log_alpha.as_tensor().squeeze(0)?)?.exp())
-    }
-
-    pub fn update(&mut self, b: &Batch) -> Result<Vec<f64>> {
+    pub fn update(&mut self, b: &Batch) -> Result<SacMetrics> {
         let c = &self.cfg;
         let n = b.obs.dim(0)?;
-        let alpha = self.alpha()?;
+        let alpha = self.temperature.alpha()?;
         let rew = (&b.rew * c.reward_scale)?;
 
         // Critic step.
@@ -236,22 +261,19 @@ impl Sac {
         let q_min = self.critic.q(&b.obs, &a_new, true)?.min(0)?;
         let objective = ((&logp * alpha)? - q_min)?.mean_all()?;
         let loss_pi = (&objective + &pi.penalty)?;
-        let ent_gap = (logp.detach() + self.target_entropy)?.mean_all()?;
-        let loss_alpha = (self.log_alpha.as_tensor().squeeze(0)? * ent_gap)?.neg()?;
+        let loss_alpha = self.temperature.loss(&logp)?;
         let grads = backward_detached(&(&loss_pi + loss_alpha)?, &self.vars)?;
         self.actor_opt.step(&grads)?;
-        if c.auto_alpha {
-            self.alpha_opt.step(&grads)?;
-        }
+        self.temperature.step(&grads)?;
         soft_update(&self.vars, "critic.", "critic_target.", c.tau)?;
-        Ok(vec![
-            scalar(&loss_q)?,
-            scalar(&q.get(0)?.mean_all()?)?,
-            scalar(&objective)?,
+        Ok(SacMetrics {
+            critic_loss: scalar(&loss_q)?,
+            q_mean: scalar(&q.get(0)?.mean_all()?)?,
+            actor_loss: scalar(&objective)?,
             alpha,
-            -scalar(&logp.mean_all()?)?,
-            scalar(&pi.penalty)?,
-        ])
+            entropy: -scalar(&logp.mean_all()?)?,
+            penalty: scalar(&pi.penalty)?,
+        })
     }
 }
 
@@ -259,28 +281,27 @@ impl OffPolicyAgent for Sac {
     fn actor(&self) -> &dyn Actor {
         self.actor.as_ref()
     }
-    fn metric_names(&self) -> &'static [&'static str] {
-        METRICS
+    fn metric_columns(&self) -> Metrics {
+        SacMetrics::UNSET.named()
     }
-    fn update(&mut self, batch: &Batch) -> Result<Vec<f64>> {
-        Sac::update(self, batch)
+    fn update(&mut self, batch: &Batch) -> Result<Metrics> {
+        Ok(Sac::update(self, batch)?.named())
     }
     fn tensors(&self) -> candle_core::Result<HashMap<String, Tensor>> {
-        let mut out = var_tensors(&self.vars);
-        self.actor_opt.save_into(&mut out)?;
-        save_adam("opt.critic.", &self.critic_opt, &mut out)?;
-        save_adam("opt.alpha.", &self.alpha_opt, &mut out)?;
+        let mut out = agent_tensors(&self.vars, &self.actor_opt, &self.critic_opt)?;
+        self.temperature.save_into(&mut out)?;
         Ok(out)
     }
     fn extra_state(&self) -> serde_json::Value {
-        rng_extra(&self.rng, serde_json::json!({}))
+        saved::to_json(&SacState {
+            rng: RngState::of(&self.rng),
+        })
     }
     fn restore(&mut self, t: &HashMap<String, Tensor>, extra: &serde_json::Value) -> Result<()> {
-        restore_vars(&self.vars, t)?;
-        self.actor_opt.restore(t)?;
-        restore_adam("opt.critic.", &mut self.critic_opt, t)?;
-        restore_adam("opt.alpha.", &mut self.alpha_opt, t)?;
-        self.rng = rng_from_extra(extra)?;
+        restore_agent_tensors(t, &self.vars, &mut self.actor_opt, &mut self.critic_opt)?;
+        self.temperature.restore(t)?;
+        let s: SacState = saved::parse(extra, "agent")?;
+        self.rng = s.rng.rng("update noise")?;
         Ok(())
     }
 }

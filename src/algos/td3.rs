@@ -21,24 +21,30 @@ use candle_core::{DType, Tensor};
 use candle_nn::VarMap;
 use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize};
 
+use super::metrics::Metrics;
 use super::offpolicy::{
-    ActorOptim, ActorState, LoopConfig, OffPolicyAgent, TwinCritic, backward_detached, check_loop, check_lr,
-    check_nonneg, check_positive, check_unit, normal_tensor, restore_adam, restore_vars, rng_extra,
-    rng_from_extra, save_adam, scalar, u64_from_extra, var_tensors,
+    ActorOptim, OffPolicyAgent, TwinCritic, agent_tensors, backward_detached, normal_tensor,
+    restore_agent_tensors,
 };
 use super::replay::Batch;
 use super::sac::twin_mse;
-use super::{hard_copy, soft_update};
+use super::saved::{self, RngState};
+use super::settings::{
+    ActorState, LoopConfig, check_delay, check_lr, check_nonneg, check_positive, check_unit,
+};
+use super::vars::{counter_tensor, hard_copy, scalar, soft_update};
 use crate::Result;
 use crate::nets::layers::Activation;
 use crate::nets::{Actor, Head, NetKind, NetsConfig, build_actor};
 use crate::optim::Adam;
 use crate::params::{seeded_var_builder, vars_with_prefix};
 
+/// Unknown keys are refused (naming the valid ones) by the loop part, which reads every key
+/// the fields here do not take ([`LoopConfig::deserialize_over`]).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
+#[serde(default)]
 pub struct Td3Config {
     pub gamma: f64,
     pub tau: f64,
@@ -55,22 +61,9 @@ pub struct Td3Config {
     /// Std of the Gaussian exploration noise on the normalised action (0.1).
     pub explore_std: f64,
     pub reward_scale: f64,
-    pub batch_size: usize,
-    pub buffer_size: usize,
-    /// Environment steps before the first update.
-    pub warmup_steps: u64,
-    /// Uniform random actions for this many first steps (paper: 1e4 on HalfCheetah and Ant,
-    /// 1e3 elsewhere; SpinningUp: 1e4).
-    pub random_steps: u64,
-    pub env_steps_per_update: u64,
-    /// Recurrent actor state (SmODE, LTC) in updates: `stored` starts the actor from the state
-    /// the acting policy held at each replayed observation (R2D2's stored state), `zero` from
-    /// the zero state for every sample (paper §3.1). docs/algorithms.md.
-    pub actor_state: ActorState,
-    /// With `stored`: re-run the current actor (no gradient) over up to this many preceding
-    /// observations of the same episode, from the state stored at the first of them, to refresh
-    /// the stale stored state (R2D2's burn-in; 0: use the stored state as it is).
-    pub burn_in: usize,
+    /// The loop's keys (`td3.batch_size`, `td3.warmup_steps`, ...); values in `Default`.
+    #[serde(flatten, deserialize_with = "td3_loop")]
+    pub loop_: LoopConfig,
 }
 
 impl Default for Td3Config {
@@ -87,30 +80,28 @@ impl Default for Td3Config {
             policy_delay: 2,
             explore_std: 0.1,
             reward_scale: 1.0,
-            batch_size: 256,
-            buffer_size: 1_000_000,
-            warmup_steps: 10_000,
-            random_steps: 10_000,
-            env_steps_per_update: 1,
-            actor_state: ActorState::Stored,
-            burn_in: 0,
+            loop_: LoopConfig {
+                batch_size: 256,
+                buffer_size: 1_000_000,
+                warmup_steps: 10_000,
+                // Uniform random actions first (paper: 1e4 on HalfCheetah and Ant, 1e3
+                // elsewhere; SpinningUp: 1e4).
+                random_steps: 10_000,
+                env_steps_per_update: 1,
+                actor_state: ActorState::Stored,
+                burn_in: 0,
+            },
         }
     }
 }
 
-impl Td3Config {
-    pub fn loop_config(&self) -> LoopConfig {
-        LoopConfig {
-            buffer_size: self.buffer_size,
-            batch_size: self.batch_size,
-            warmup_steps: self.warmup_steps,
-            random_steps: self.random_steps,
-            env_steps_per_update: self.env_steps_per_update,
-            actor_state: self.actor_state,
-            burn_in: self.burn_in,
-        }
-    }
+/// `td3` loop keys absent from a scenario keep [`Td3Config::default`]'s values.
+fn td3_loop<'de, D: Deserializer<'de>>(d: D) -> std::result::Result<LoopConfig, D::Error> {
+    let defaults = Td3Config::default();
+    LoopConfig::deserialize_over(d, "td3", defaults.loop_, &defaults)
+}
 
+impl Td3Config {
     pub fn validate(&self) -> std::result::Result<(), String> {
         check_unit("td3.gamma", self.gamma)?;
         check_unit("td3.tau", self.tau)?;
@@ -120,14 +111,9 @@ impl Td3Config {
         check_nonneg("td3.policy_noise", self.policy_noise)?;
         check_nonneg("td3.noise_clip", self.noise_clip)?;
         check_nonneg("td3.explore_std", self.explore_std)?;
-        if self.policy_delay == 0 || self.policy_delay > 1000 {
-            return Err(format!(
-                "td3.policy_delay must be between 1 and 1000 (got {})",
-                self.policy_delay
-            ));
-        }
+        check_delay("td3.policy_delay", self.policy_delay)?;
         check_positive("td3.reward_scale", self.reward_scale)?;
-        check_loop("td3", &self.loop_config())
+        self.loop_.validate("td3")
     }
 }
 
@@ -152,7 +138,37 @@ pub fn td_target(
     rew + ((done.affine(-1.0, 1.0)? * gamma)? * q_next.min(0)?)?
 }
 
-pub const METRICS: &[&str] = &["critic_loss", "q_mean", "actor_loss", "penalty"];
+/// What one TD3 update reports, in its progress.csv column order. NaN: not computed by this
+/// update (the actor terms between delayed policy steps).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Td3Metrics {
+    /// L_Q.
+    pub critic_loss: f64,
+    /// Mean of Q_1(s, a) over the batch.
+    pub q_mean: f64,
+    /// −mean[Q_1(s, π(s))] (without the penalty).
+    pub actor_loss: f64,
+    /// The actor's penalty (SmODE's λ terms; 0 for most nets).
+    pub penalty: f64,
+}
+
+impl Td3Metrics {
+    pub const UNSET: Td3Metrics = Td3Metrics {
+        critic_loss: f64::NAN,
+        q_mean: f64::NAN,
+        actor_loss: f64::NAN,
+        penalty: f64::NAN,
+    };
+
+    pub fn named(&self) -> Metrics {
+        Metrics::new(vec![
+            ("critic_loss", self.critic_loss),
+            ("q_mean", self.q_mean),
+            ("actor_loss", self.actor_loss),
+            ("penalty", self.penalty),
+        ])
+    }
+}
 
 pub struct Td3 {
     pub cfg: Td3Config,
@@ -160,12 +176,22 @@ pub struct Td3 {
     actor_target: Box<dyn Actor>,
     critic: TwinCritic,
     critic_target: TwinCritic,
+    /// `actor.*`, `actor_target.*`, `critic.*`, `critic_target.*`.
     pub vars: VarMap,
     actor_opt: ActorOptim,
     critic_opt: Adam,
     act_dim: usize,
     iteration: u64,
     rng: ChaCha12Rng,
+}
+
+/// TD3's non-tensor resume state: the update counter (the policy delay's phase) and the
+/// generator of the smoothing noise.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Td3State {
+    iteration: u64,
+    rng: RngState,
 }
 
 impl Td3 {
@@ -205,7 +231,7 @@ impl Td3 {
         })
     }
 
-    pub fn update(&mut self, b: &Batch) -> Result<Vec<f64>> {
+    pub fn update(&mut self, b: &Batch) -> Result<Td3Metrics> {
         let c = &self.cfg;
         self.iteration += 1;
         let n = b.obs.dim(0)?;
@@ -221,12 +247,11 @@ impl Td3 {
         let loss_q = twin_mse(&q, &y)?;
         self.critic_opt
             .step(&backward_detached(&loss_q, &self.vars)?)?;
-        let mut metrics = vec![
-            scalar(&loss_q)?,
-            scalar(&q.get(0)?.mean_all()?)?,
-            f64::NAN,
-            f64::NAN,
-        ];
+        let mut m = Td3Metrics {
+            critic_loss: scalar(&loss_q)?,
+            q_mean: scalar(&q.get(0)?.mean_all()?)?,
+            ..Td3Metrics::UNSET
+        };
 
         // Delayed actor step and target updates (TD3 Algorithm 1: `if t mod d`).
         if self.iteration.is_multiple_of(c.policy_delay) {
@@ -238,10 +263,10 @@ impl Td3 {
                 .step(&backward_detached(&loss_pi, &self.vars)?)?;
             soft_update(&self.vars, "critic.", "critic_target.", c.tau)?;
             soft_update(&self.vars, "actor.", "actor_target.", c.tau)?;
-            metrics[2] = scalar(&objective)?;
-            metrics[3] = scalar(&pi.penalty)?;
+            m.actor_loss = scalar(&objective)?;
+            m.penalty = scalar(&pi.penalty)?;
         }
-        Ok(metrics)
+        Ok(m)
     }
 }
 
@@ -249,34 +274,28 @@ impl OffPolicyAgent for Td3 {
     fn actor(&self) -> &dyn Actor {
         self.actor.as_ref()
     }
-    fn metric_names(&self) -> &'static [&'static str] {
-        METRICS
+    fn metric_columns(&self) -> Metrics {
+        Td3Metrics::UNSET.named()
     }
-    fn update(&mut self, batch: &Batch) -> Result<Vec<f64>> {
-        Td3::update(self, batch)
+    fn update(&mut self, batch: &Batch) -> Result<Metrics> {
+        Ok(Td3::update(self, batch)?.named())
     }
     fn tensors(&self) -> candle_core::Result<HashMap<String, Tensor>> {
-        let mut out = var_tensors(&self.vars);
-        self.actor_opt.save_into(&mut out)?;
-        save_adam("opt.critic.", &self.critic_opt, &mut out)?;
-        out.insert(
-            "td3.iteration".into(),
-            Tensor::new(&[self.iteration as f32], &candle_core::Device::Cpu)?,
-        );
+        let mut out = agent_tensors(&self.vars, &self.actor_opt, &self.critic_opt)?;
+        out.insert("td3.iteration".into(), counter_tensor(self.iteration)?);
         Ok(out)
     }
     fn extra_state(&self) -> serde_json::Value {
-        rng_extra(
-            &self.rng,
-            serde_json::json!({ "iteration": self.iteration }),
-        )
+        saved::to_json(&Td3State {
+            iteration: self.iteration,
+            rng: RngState::of(&self.rng),
+        })
     }
     fn restore(&mut self, t: &HashMap<String, Tensor>, extra: &serde_json::Value) -> Result<()> {
-        restore_vars(&self.vars, t)?;
-        self.actor_opt.restore(t)?;
-        restore_adam("opt.critic.", &mut self.critic_opt, t)?;
-        self.iteration = u64_from_extra(extra, "iteration")?;
-        self.rng = rng_from_extra(extra)?;
+        restore_agent_tensors(t, &self.vars, &mut self.actor_opt, &mut self.critic_opt)?;
+        let s: Td3State = saved::parse(extra, "agent")?;
+        self.iteration = s.iteration;
+        self.rng = s.rng.rng("update noise")?;
         Ok(())
     }
     fn explore_std(&self) -> f64 {
