@@ -1,52 +1,54 @@
-//! The loop every algorithm shares: collect environment steps with exploration, store them,
-//! update every `env_steps_per_update` steps after warm-up, evaluate every `eval.interval` steps
-//! (with the run's observation noise), log `progress.csv`, keep the last and best checkpoints.
-//! The same loop trains every algorithm (INFADP, DSAC-T, SAC, TD3): what differs is the agent's
-//! [`OffPolicyAgent`](super::offpolicy::OffPolicyAgent) implementation.
+//! The loop every algorithm shares, as the methods of one [`Trainer`]: `collect` environment
+//! steps with exploration and store them, `update` every `env_steps_per_update` steps after
+//! warm-up, `evaluate` every `eval.interval` steps (with the run's observation noise) and log
+//! `progress.csv`, `checkpoint` the last and best checkpoints. The same loop trains every algorithm (INFADP, DSAC-T, SAC,
+//! TD3): what differs is the agent's
+//! [`OffPolicyAgent`](crate::algos::offpolicy::OffPolicyAgent) implementation.
 //!
 //! Resume: `last.safetensors` holds, beside every tensor of the agent (weights, optimiser
-//! moments), the loop's exact state as JSON in its metadata (key `resume`): step and update
-//! counters, every random generator's position, every environment's simulator snapshot,
-//! observation and running return, the best TAR so far. It is written after each evaluation
-//! and when SIGINT/SIGTERM stops the run. With `--save-buffer` the replay buffer goes to
-//! `checkpoints/replay-<step>.safetensors` first, so the pair is consistent whenever
-//! `last.safetensors` names it. A resumed run is then bit-identical to an uninterrupted one.
+//! moments), the loop's exact state as JSON in its metadata (key `resume`, a
+//! [`resume::ResumeState`]): step and update counters, every random generator's position, every
+//! environment's simulator snapshot, observation and running return, the best TAR so far. It
+//! is written after each evaluation and when SIGINT/SIGTERM stops the run. With `--save-buffer`
+//! the replay buffer goes to `checkpoints/replay-<step>.safetensors` first, so the pair is
+//! consistent whenever `last.safetensors` names it. A resumed run ([`Trainer::resume`]) is then
+//! bit-identical to an uninterrupted one.
+//!
+//! [`record`]: the progress.csv rows and the best/last checkpoint files; [`resume`]: the resume
+//! state and the replay-buffer files.
 
-use std::collections::HashMap;
+pub mod record;
+pub mod resume;
+
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
 
-use candle_core::Tensor;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha12Rng;
-use serde_json::{Value, json};
 
-use crate::algos::collect::Envs;
 use crate::algos::AlgoKind;
+use crate::algos::collect::Envs;
 use crate::algos::dsac::Dsac;
 use crate::algos::infadp::Infadp;
 use crate::algos::metrics::Metrics;
-use crate::algos::offpolicy::{OffPolicyAgent, explore_action};
-use crate::algos::sac::Sac;
-use crate::algos::td3::Td3;
-use crate::algos::offpolicy::burn_in;
+use crate::algos::offpolicy::{OffPolicyAgent, burn_in, explore_action};
 use crate::algos::replay::{Record, Replay, ReplayMeta};
-use crate::algos::saved::finite;
+use crate::algos::sac::Sac;
+use crate::algos::saved::{RngState, finite};
 use crate::algos::settings::{ActorState, LoopConfig};
+use crate::algos::td3::Td3;
 use crate::checkpoint::{self, Header};
 use crate::envs::NoisyEnv;
-use crate::metrics::{evaluate, evaluate_with};
-use crate::params::{
-    SEED_EVAL_ENV, SEED_EVAL_NOISE, SEED_EXPLORE, SEED_REPLAY, SEED_UPDATE_NOISE, SEED_WEIGHTS,
-    rng_from_json, rng_to_json, sub_seed,
-};
+use crate::params::{SEED_EXPLORE, SEED_REPLAY, SEED_UPDATE_NOISE, SEED_WEIGHTS, sub_seed};
 use crate::progress::Progress;
-use crate::rundir::{CHECKPOINT_DIR, PROGRESS_FILE, write_atomic};
 use crate::scenario::Scenario;
 use crate::{Error, Result};
+use record::{Counters, Recorder, fmt_short};
+use resume::{ResumePoint, ResumeState, remove_stale_replays, replay_file};
 
+/// progress.csv's `*_stateless` columns (defined with the rest of the file's layout).
+pub use record::STATELESS_COLUMNS;
 
 pub struct TrainOutcome {
     pub steps: u64,
@@ -54,291 +56,6 @@ pub struct TrainOutcome {
     pub final_fluct: f64,
     pub best_tar: f64,
     pub wall_s: f64,
-}
-
-pub struct ProgressLog {
-    path: PathBuf,
-    rows: Vec<String>,
-    /// The rows carry the four `*_stateless` evaluation columns.
-    stateless: bool,
-}
-
-/// progress.csv's extra columns for nets with an ODE state ([`crate::scenario::EvalConfig`]).
-pub const STATELESS_COLUMNS: [&str; 4] = [
-    "eval_tar_stateless",
-    "eval_tar_stateless_std",
-    "eval_fluctuation_stateless",
-    "eval_fluctuation_stateless_std",
-];
-
-impl ProgressLog {
-    fn header(metric_names: &[&str], stateless: bool) -> String {
-        let mut header = vec![
-            "step",
-            "wall_s",
-            "updates",
-            "episodes",
-            "physics_faults",
-            "train_return",
-        ];
-        header.extend_from_slice(metric_names);
-        header.extend_from_slice(&[
-            "eval_tar",
-            "eval_tar_std",
-            "eval_fluctuation",
-            "eval_fluctuation_std",
-        ]);
-        if stateless {
-            header.extend_from_slice(&STATELESS_COLUMNS);
-        }
-        header.join(",")
-    }
-
-    fn new(dir: &Path, metric_names: &[&str], stateless: bool) -> Self {
-        ProgressLog {
-            path: dir.join(PROGRESS_FILE),
-            rows: vec![Self::header(metric_names, stateless)],
-            stateless,
-        }
-    }
-
-    /// The rows of an interrupted run up to `step`; later rows (evaluated after the checkpoint
-    /// the run resumes from) are dropped, so no step appears twice. A file written with or
-    /// without the stateless columns keeps its own layout (runs from before they existed resume).
-    fn resume(dir: &Path, metric_names: &[&str], step: u64, stateless: bool) -> Result<Self> {
-        let path = dir.join(PROGRESS_FILE);
-        let mut stateless = stateless;
-        let mut header = Self::header(metric_names, stateless);
-        let text = match std::fs::read_to_string(&path) {
-            Ok(t) => t,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
-            Err(source) => return Err(Error::Read { path, source }),
-        };
-        let mut lines = text.lines();
-        if let Some(first) = lines.next()
-            && first != header
-        {
-            let other = Self::header(metric_names, !stateless);
-            if first == other {
-                (header, stateless) = (other, !stateless);
-            } else {
-                return Err(Error::config(format!(
-                    "{} has another header than this run writes; it belongs to another algorithm",
-                    path.display()
-                )));
-            }
-        }
-        let mut rows = vec![header];
-        for line in lines {
-            let s: Option<u64> = line.split(',').next().and_then(|v| v.parse().ok());
-            match s {
-                Some(s) if s <= step => rows.push(line.to_string()),
-                Some(_) => {}
-                None => {
-                    return Err(Error::config(format!(
-                        "{} has a malformed row '{line}'",
-                        path.display()
-                    )));
-                }
-            }
-        }
-        Ok(ProgressLog {
-            path,
-            rows,
-            stateless,
-        })
-    }
-    fn push(&mut self, fields: &[String]) -> Result<()> {
-        self.rows.push(fields.join(","));
-        let mut text = self.rows.join("\n");
-        text.push('\n');
-        write_atomic(&self.path, text.as_bytes())?;
-        self.plot()
-    }
-
-    /// `progress.png` beside the CSV, redrawn at every evaluation ([`crate::curves`]).
-    fn plot(&self) -> Result<()> {
-        let text = self.rows.join("\n");
-        let origin = self.path.display().to_string();
-        let curves = crate::curves::run_curves("eval", &text, &origin, false)?;
-        crate::curves::draw(&curves, &self.path.with_file_name("progress.png"))
-    }
-}
-
-fn fmt(x: f64) -> String {
-    if x.is_nan() {
-        String::new()
-    } else {
-        format!("{x}")
-    }
-}
-
-/// What every training loop does at an evaluation: evaluate with the run's evaluation seeds,
-/// append the `progress.csv` row, keep the last and best checkpoints; and the final outcome.
-pub struct Recorder {
-    log: ProgressLog,
-    ckpt_dir: PathBuf,
-    header: Header,
-    start: Instant,
-    best_tar: f64,
-    final_tar: f64,
-    final_fluct: f64,
-}
-
-/// Counters a loop reports with each evaluation row.
-pub struct Counters {
-    pub step: u64,
-    pub updates: u64,
-    pub episodes: u64,
-    /// Training steps that ended in a physics fault so far.
-    pub faults: u64,
-    /// Return of the last finished training episode (NaN before the first).
-    pub last_return: f64,
-}
-
-impl Recorder {
-    /// `stateless`: also evaluate with the recurrent state zeroed every step (nets with a state).
-    pub fn new(dir: &Path, metric_names: &[&str], header: Header, stateless: bool) -> Result<Self> {
-        let ckpt_dir = dir.join(CHECKPOINT_DIR);
-        std::fs::create_dir_all(&ckpt_dir).map_err(|source| Error::Write {
-            path: ckpt_dir.clone(),
-            source,
-        })?;
-        Ok(Recorder {
-            log: ProgressLog::new(dir, metric_names, stateless),
-            ckpt_dir,
-            header,
-            start: Instant::now(),
-            best_tar: f64::NEG_INFINITY,
-            final_tar: f64::NAN,
-            final_fluct: f64::NAN,
-        })
-    }
-
-    /// Continue an interrupted run: its rows up to `step`, its best TAR and its clock.
-    pub fn resume(
-        dir: &Path,
-        metric_names: &[&str],
-        header: Header,
-        stateless: bool,
-        step: u64,
-        best_tar: f64,
-        wall_s: f64,
-    ) -> Result<Self> {
-        let mut rec = Recorder::new(dir, metric_names, header, stateless)?;
-        rec.log = ProgressLog::resume(dir, metric_names, step, stateless)?;
-        rec.best_tar = best_tar;
-        rec.start = Instant::now()
-            .checked_sub(Duration::from_secs_f64(wall_s.max(0.0)))
-            .unwrap_or_else(Instant::now);
-        Ok(rec)
-    }
-
-    pub fn elapsed_s(&self) -> f64 {
-        self.start.elapsed().as_secs_f64()
-    }
-
-    pub fn best_tar(&self) -> f64 {
-        self.best_tar
-    }
-
-    /// Write `last.safetensors` at `step` with the loop's resume state in its metadata.
-    pub fn save_last(
-        &mut self,
-        step: u64,
-        tensors: &HashMap<String, Tensor>,
-        resume: &Value,
-    ) -> Result<PathBuf> {
-        self.header.step = step;
-        let path = self.ckpt_dir.join("last.safetensors");
-        let meta = HashMap::from([("resume".to_string(), resume.to_string())]);
-        checkpoint::save_with_meta(&path, &self.header, tensors, &meta)?;
-        Ok(path)
-    }
-
-    pub fn checkpoint_dir(&self) -> &Path {
-        &self.ckpt_dir
-    }
-
-    pub fn last_tar(&self) -> f64 {
-        self.final_tar
-    }
-
-    /// Evaluate `actor`, write the row and, on a new best TAR, `best.safetensors` (`tensors` is
-    /// every tensor of the run). `last.safetensors` is the loop's, see [`Recorder::save_last`].
-    pub fn evaluate(
-        &mut self,
-        sc: &Scenario,
-        c: &Counters,
-        metrics: &Metrics,
-        actor: &dyn crate::nets::Actor,
-        tensors: &std::collections::HashMap<String, candle_core::Tensor>,
-        eval_env: &mut NoisyEnv,
-    ) -> Result<()> {
-        let mut rng = ChaCha12Rng::seed_from_u64(sub_seed(sc.seed, SEED_EVAL_ENV));
-        eval_env.reseed_noise(sub_seed(sc.seed, SEED_EVAL_NOISE));
-        let ev = evaluate(actor, eval_env, sc.eval.episodes, &mut rng)?;
-        if !ev.tar.is_finite() {
-            return Err(Error::Diverged(format!(
-                "the evaluation return became {} at step {}; the last good checkpoint is in {}",
-                ev.tar,
-                c.step,
-                self.ckpt_dir.display()
-            )));
-        }
-        let mut row = vec![
-            c.step.to_string(),
-            format!("{:.3}", self.start.elapsed().as_secs_f64()),
-            c.updates.to_string(),
-            c.episodes.to_string(),
-            c.faults.to_string(),
-            fmt(c.last_return),
-        ];
-        row.extend(metrics.iter().map(|(_, v)| fmt(v)));
-        row.extend([
-            fmt(ev.tar),
-            fmt(ev.tar_std),
-            fmt(ev.fluct),
-            fmt(ev.fluct_std),
-        ]);
-        if self.log.stateless {
-            // The same episodes (seeds), so the two columns differ only by the state protocol.
-            let mut rng = ChaCha12Rng::seed_from_u64(sub_seed(sc.seed, SEED_EVAL_ENV));
-            eval_env.reseed_noise(sub_seed(sc.seed, SEED_EVAL_NOISE));
-            let st = evaluate_with(actor, eval_env, sc.eval.episodes, &mut rng, false)?;
-            row.extend([
-                fmt(st.tar),
-                fmt(st.tar_std),
-                fmt(st.fluct),
-                fmt(st.fluct_std),
-            ]);
-        }
-        // The row first: a crash before the checkpoints are written resumes from the previous
-        // checkpoint, which drops this row and evaluates again; never the other way round.
-        self.log.push(&row)?;
-        self.header.step = c.step;
-        if ev.tar > self.best_tar {
-            self.best_tar = ev.tar;
-            checkpoint::save(
-                &self.ckpt_dir.join("best.safetensors"),
-                &self.header,
-                tensors,
-            )?;
-        }
-        self.final_tar = ev.tar;
-        self.final_fluct = ev.fluct;
-        Ok(())
-    }
-
-    pub fn outcome(&self, steps: u64) -> TrainOutcome {
-        TrainOutcome {
-            steps,
-            final_tar: self.final_tar,
-            final_fluct: self.final_fluct,
-            best_tar: self.best_tar,
-            wall_s: self.start.elapsed().as_secs_f64(),
-        }
-    }
 }
 
 /// How a training run is driven (everything that is not the scenario).
@@ -366,54 +83,14 @@ pub fn train(sc: &Scenario, dir: &Path, quiet: bool) -> Result<TrainOutcome> {
     )
 }
 
-/// The loop state read back from `last.safetensors` of an interrupted run.
-struct ResumePoint {
-    tensors: HashMap<String, Tensor>,
-    state: Value,
-    step: u64,
-}
-
-fn read_resume_point(dir: &Path, header: &Header) -> Result<ResumePoint> {
-    let path = dir.join(CHECKPOINT_DIR).join("last.safetensors");
-    if !path.is_file() {
-        return Err(Error::config(format!(
-            "{} is missing: the run stopped before its first checkpoint; start it again without --resume",
-            path.display()
-        )));
-    }
-    let loaded = checkpoint::load(&path)?;
-    checkpoint::check_header(
-        &path,
-        &loaded.meta,
-        &[
-            ("env", header.env.clone()),
-            ("net", header.net.clone()),
-            ("algo", header.algo.clone()),
-            ("obs_dim", header.obs_dim.to_string()),
-            ("act_dim", header.act_dim.to_string()),
-        ],
-    )?;
-    let text = loaded.meta.get("resume").ok_or_else(|| Error::Checkpoint {
-        path: path.clone(),
-        msg: "holds no resume state (written by an smode without resume); it can be evaluated but not continued".into(),
-    })?;
-    let state: Value = serde_json::from_str(text).map_err(|e| Error::Checkpoint {
-        path: path.clone(),
-        msg: format!("resume state is not valid JSON: {e}"),
-    })?;
-    let step = state["step"].as_u64().ok_or_else(|| Error::Checkpoint {
-        path: path.clone(),
-        msg: "resume state lacks its step".into(),
-    })?;
-    Ok(ResumePoint {
-        tensors: loaded.tensors,
-        state,
-        step,
-    })
-}
-
-fn replay_file(step: u64) -> String {
-    format!("replay-{step}.safetensors")
+/// Train with the scenario's algorithm, as `opts` says.
+pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<TrainOutcome> {
+    let trainer = if opts.resume {
+        Trainer::resume(sc, dir, opts)?
+    } else {
+        Trainer::new(sc, dir, opts)?
+    };
+    trainer.run()
 }
 
 /// Build the scenario's agent for a task of these sizes, with its loop settings.
@@ -452,141 +129,217 @@ pub fn make_agent(
     })
 }
 
+/// One training run: the environments, the agent, its buffer and every counter and generator
+/// the loop advances.
+pub struct Trainer<'a> {
+    sc: &'a Scenario,
+    dir: &'a Path,
+    opts: &'a TrainOptions,
+    agent: Box<dyn OffPolicyAgent>,
+    lc: LoopConfig,
+    envs: Envs,
+    /// The evaluation environment (reseeded at every evaluation).
+    eval_env: NoisyEnv,
+    replay: Replay,
+    explore_rng: ChaCha12Rng,
+    replay_rng: ChaCha12Rng,
+    rec: Recorder,
+    /// Environment steps and gradient updates so far.
+    step: u64,
+    updates: u64,
+    /// The latest computed value of each update metric (NaN before it is first computed).
+    last_metrics: Metrics,
+    /// Updates wait until the buffer holds this many transitions (more after a resume without
+    /// the saved buffer: it refills first, like a fresh warm-up).
+    min_replay: usize,
+    /// Floats of true simulator state stored per transition: model-based algorithms only
+    /// (model-free ones do not store it, 0).
+    state_dim: usize,
+    /// Floats of recurrent actor state stored per transition (0: none stored).
+    hid_dim: usize,
+}
 
-/// Train with the scenario's algorithm, as `opts` says.
-pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<TrainOutcome> {
-    let mut envs = Envs::new(sc.env, &sc.env_config, &sc.noise, sc.seed, sc.num_envs)?;
-    let (obs_dim, act_dim) = (envs.obs_dim(), envs.act_dim());
-    let mut eval_env = NoisyEnv::new(
-        crate::envs::make_env(sc.env, &sc.env_config)?,
-        sc.noise.clone(),
-        0,
-    );
-    let (mut agent, lc) = make_agent(sc, obs_dim, act_dim)?;
-    let mut last_metrics = agent.metric_columns();
-    let column_names = last_metrics.names();
-    let names = &column_names[..];
-    let head = agent.actor().head();
-    let stateless = sc.eval.stateless && agent.actor().state_dim() > 0;
-    // Model-free algorithms do not store the true simulator state (state_dim 0).
-    let state_dim = if agent.needs_true_state() {
-        envs.state_dim()
-    } else {
-        0
-    };
-    let hid_dim = match lc.actor_state {
-        ActorState::Stored => agent.actor().state_dim(),
-        ActorState::Zero => 0,
-    };
-    let mut replay = Replay::with_hidden(lc.buffer_size, obs_dim, act_dim, state_dim, hid_dim);
-    let mut explore_rng = ChaCha12Rng::seed_from_u64(sub_seed(sc.seed, SEED_EXPLORE));
-    let mut replay_rng = ChaCha12Rng::seed_from_u64(sub_seed(sc.seed, SEED_REPLAY));
-    let header = Header {
-        env: sc.env.to_string(),
-        net: sc.net.to_string(),
-        algo: sc.algo().to_string(),
-        obs_dim,
-        act_dim,
-        step: 0,
-    };
-
-    let (mut t, mut updates) = (0u64, 0u64);
-    // Updates wait until the buffer holds this many transitions (more after a resume without
-    // the saved buffer: it refills first, like a fresh warm-up).
-    let mut min_replay = 1usize;
-    let mut rec = if opts.resume {
-        let r = read_resume_point(dir, &header)?;
-        let s = &r.state;
-        agent.restore(&r.tensors, &s["agent"])?;
-        envs.restore(&s["envs"], &r.tensors)?;
-        let rng = |k: &str| rng_from_json(&s[k], k).map_err(Error::config);
-        explore_rng = rng("explore_rng")?;
-        replay_rng = rng("replay_rng")?;
-        t = r.step;
-        updates = s["updates"].as_u64().unwrap_or(0);
-        let saved: Vec<Option<f64>> = serde_json::from_value(s["last_metrics"].clone())
-            .map_err(|e| Error::config(format!("resume state: last_metrics: {e}")))?;
-        last_metrics.restore(&saved).map_err(Error::config)?;
-        match s["replay"].as_object() {
-            Some(o) => {
-                let file = dir.join(CHECKPOINT_DIR).join(replay_file(t));
-                let saved = checkpoint::load(&file)?;
-                let meta: ReplayMeta = serde_json::from_value(Value::Object(o.clone()))
-                    .map_err(|e| Error::config(format!("resume state: replay: {e}")))?;
-                replay
-                    .restore(&saved.tensors, &meta)
-                    .map_err(|msg| Error::Checkpoint { path: file, msg })?;
-            }
-            None => {
-                min_replay = lc
-                    .batch_size
-                    .max(lc.warmup_steps as usize)
-                    .min(lc.buffer_size);
-                if !opts.quiet {
-                    eprintln!(
-                        "smode: the replay buffer was not saved (--save-buffer); it refills with {min_replay} transitions before updates resume"
-                    );
-                }
-            }
-        }
-        if t >= sc.steps {
-            return Err(Error::config(format!(
-                "the run already reached step {t} of {}; pass a larger --steps to train further",
-                sc.steps
-            )));
-        }
-        let best = s["best_tar"].as_f64().unwrap_or(f64::NEG_INFINITY);
-        let wall = s["wall_s"].as_f64().unwrap_or(0.0);
-        Recorder::resume(dir, names, header, stateless, t, best, wall)?
-    } else {
+impl<'a> Trainer<'a> {
+    /// A fresh run in `dir`.
+    pub fn new(sc: &'a Scenario, dir: &'a Path, opts: &'a TrainOptions) -> Result<Self> {
+        let t = Self::build(sc, dir, opts)?;
         if !opts.save_buffer && !opts.quiet && sc.steps > 100_000 {
             eprintln!(
                 "smode: checkpoints leave out the replay buffer ({:.0} MB at capacity); --save-buffer keeps it so a resumed run is bit-identical",
-                replay.bytes_at_capacity() as f64 / 1e6
+                t.replay.bytes_at_capacity() as f64 / 1e6
             );
         }
-        Recorder::new(dir, names, header, stateless)?
-    };
+        t.rec.create_dir()?;
+        Ok(t)
+    }
 
-    let ckpt_dir = rec.checkpoint_dir().to_path_buf();
-    let diverged = |what: &str, v: f64, t: u64| {
-        Error::Diverged(format!(
-            "{what} became {v} at step {t}; the last good checkpoint is in {}",
-            ckpt_dir.display()
-        ))
-    };
-    let interval = if sc.eval.interval == 0 {
-        sc.steps
-    } else {
-        sc.eval.interval
-    };
-    let n_envs = envs.len() as u64;
-    let mut progress = Progress::new(sc.steps, "train", opts.quiet);
-    progress.start_at(t, updates);
+    /// Continue the run in `dir` from its `last.safetensors`, exactly where it stopped.
+    pub fn resume(sc: &'a Scenario, dir: &'a Path, opts: &'a TrainOptions) -> Result<Self> {
+        let mut t = Self::build(sc, dir, opts)?;
+        let point = resume::read(dir, &t.rec.header, sc.steps)?;
+        t.restore(point)?;
+        Ok(t)
+    }
 
-    while t < sc.steps {
-        // The last iteration steps only as many environments as the budget has left.
-        let k = n_envs.min(sc.steps - t) as usize;
-        let actions: Vec<Vec<f64>> = if t < lc.random_steps {
-            (0..envs.len())
-                .map(|_| {
-                    (0..act_dim)
-                        .map(|_| explore_rng.random_range(-1.0..=1.0))
-                        .collect()
-                })
-                .collect()
+    /// Everything at step 0.
+    fn build(sc: &'a Scenario, dir: &'a Path, opts: &'a TrainOptions) -> Result<Self> {
+        let envs = Envs::new(sc.env, &sc.env_config, &sc.noise, sc.seed, sc.num_envs)?;
+        let (obs_dim, act_dim) = (envs.obs_dim(), envs.act_dim());
+        let eval_inner = crate::envs::make_env(sc.env, &sc.env_config)?;
+        let eval_env = NoisyEnv::new(eval_inner, sc.noise.clone(), 0);
+        let (agent, lc) = make_agent(sc, obs_dim, act_dim)?;
+        let stateless = sc.eval.stateless && agent.actor().state_dim() > 0;
+        let state_dim = if agent.needs_true_state() {
+            envs.state_dim()
         } else {
-            let params = envs.policy_params(agent.actor())?;
-            params
-                .iter()
-                .map(|p| explore_action(head, p, agent.explore_std(), &mut explore_rng))
-                .collect()
+            0
         };
-        if let Some(v) = actions.iter().flatten().find(|v| !v.is_finite()) {
-            return Err(diverged("the policy's action", *v, t + 1));
+        let hid_dim = match lc.actor_state {
+            ActorState::Stored => agent.actor().state_dim(),
+            ActorState::Zero => 0,
+        };
+        let header = Header {
+            env: sc.env.to_string(),
+            net: sc.net.to_string(),
+            algo: sc.algo().to_string(),
+            obs_dim,
+            act_dim,
+            step: 0,
+        };
+        let last_metrics = agent.metric_columns();
+        let rec = Recorder::new(dir, last_metrics.names(), header, stateless);
+        let rng = |purpose| ChaCha12Rng::seed_from_u64(sub_seed(sc.seed, purpose));
+        Ok(Trainer {
+            sc,
+            dir,
+            opts,
+            replay: Replay::with_hidden(lc.buffer_size, obs_dim, act_dim, state_dim, hid_dim),
+            agent,
+            lc,
+            envs,
+            eval_env,
+            explore_rng: rng(SEED_EXPLORE),
+            replay_rng: rng(SEED_REPLAY),
+            rec,
+            step: 0,
+            updates: 0,
+            last_metrics,
+            min_replay: 1,
+            state_dim,
+            hid_dim,
+        })
+    }
+
+    /// Every part of the run as `point` saved it.
+    fn restore(&mut self, point: ResumePoint) -> Result<()> {
+        let ResumePoint {
+            path,
+            tensors,
+            state: s,
+        } = point;
+        // Every message names the checkpoint it is about.
+        let at = |e: Error| match e {
+            Error::Config(msg) => Error::Checkpoint {
+                path: path.clone(),
+                msg,
+            },
+            e => e,
+        };
+        self.agent.restore(&tensors, &s.agent).map_err(at)?;
+        self.envs.restore(&s.envs, &tensors).map_err(at)?;
+        self.explore_rng = s.explore_rng.rng("explore_rng").map_err(at)?;
+        self.replay_rng = s.replay_rng.rng("replay_rng").map_err(at)?;
+        self.step = s.step;
+        self.updates = s.updates;
+        self.last_metrics
+            .restore(&s.last_metrics)
+            .map_err(|msg| at(Error::Config(msg)))?;
+        match &s.replay {
+            Some(meta) => self.restore_replay(meta)?,
+            None => self.refill_replay(),
         }
-        for (env, tr) in envs.step(&actions, k, state_dim > 0)?.iter().enumerate() {
-            replay.push_record(&Record {
+        let best = s.best_tar.unwrap_or(f64::NEG_INFINITY);
+        self.rec.resume(s.step, best, s.wall_s)
+    }
+
+    /// The buffer saved with the checkpoint at this step.
+    fn restore_replay(&mut self, meta: &ReplayMeta) -> Result<()> {
+        let file = self.rec.checkpoint_dir().join(replay_file(self.step));
+        let saved = checkpoint::load(&file)?;
+        self.replay
+            .restore(&saved.tensors, meta)
+            .map_err(|msg| Error::Checkpoint { path: file, msg })
+    }
+
+    /// No buffer was saved: updates wait until the empty one holds a warm-up's worth again.
+    fn refill_replay(&mut self) {
+        let lc = &self.lc;
+        self.min_replay = lc
+            .batch_size
+            .max(lc.warmup_steps as usize)
+            .min(lc.buffer_size);
+        if !self.opts.quiet {
+            eprintln!(
+                "smode: the replay buffer was not saved (--save-buffer); it refills with {} transitions before updates resume",
+                self.min_replay
+            );
+        }
+    }
+
+    /// Train to the step budget: collect, update, and at each evaluation interval evaluate and
+    /// checkpoint; a stop request checkpoints and returns [`Error::Interrupted`].
+    pub fn run(mut self) -> Result<TrainOutcome> {
+        let steps = self.sc.steps;
+        let interval = match self.sc.eval.interval {
+            0 => steps,
+            n => n,
+        };
+        let mut progress = Progress::new(steps, "train", self.opts.quiet);
+        progress.start_at(self.step, self.updates);
+        while self.step < steps {
+            let t0 = self.step;
+            self.collect()?;
+            self.update(t0)?;
+            let t = self.step;
+            let eval_due = t0 / interval != t / interval || t == steps;
+            let stop = self.opts.stop.as_ref();
+            let stop = stop.is_some_and(|f| f.load(Ordering::SeqCst));
+            if eval_due {
+                self.evaluate()?;
+            }
+            if eval_due || stop {
+                let checkpoint = self.checkpoint()?;
+                if stop {
+                    let run = self.dir.to_path_buf();
+                    return Err(Error::Interrupted {
+                        step: t,
+                        checkpoint,
+                        run,
+                    });
+                }
+            }
+            if t0 / 200 != t / 200 || t == steps {
+                let returns = fmt_short(self.envs.last_return);
+                let msg = format!("return {returns} eval {}", fmt_short(self.rec.last_tar()));
+                progress.set(t, Some(self.updates), &msg);
+            }
+        }
+        progress.finish(&format!("eval TAR {}", fmt_short(self.rec.last_tar())));
+        Ok(self.outcome())
+    }
+
+    /// Step every environment once (the last time only as many as the budget has left) and
+    /// store the transitions.
+    fn collect(&mut self) -> Result<()> {
+        let t = self.step;
+        let k = (self.envs.len() as u64).min(self.sc.steps - t) as usize;
+        let actions = self.actions()?;
+        if let Some(v) = actions.iter().flatten().find(|v| !v.is_finite()) {
+            return Err(self.diverged("the policy's action", *v, t + 1));
+        }
+        let transitions = self.envs.step(&actions, k, self.state_dim > 0)?;
+        for (env, tr) in transitions.iter().enumerate() {
+            self.replay.push_record(&Record {
                 obs: &tr.obs,
                 state: &tr.true_state,
                 act: &tr.action,
@@ -599,120 +352,127 @@ pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<Trai
                 episode_start: tr.episode_start,
             });
         }
-        let t0 = t;
-        t += k as u64;
+        self.step += k as u64;
+        Ok(())
+    }
 
-        for s in t0 + 1..=t {
-            if s <= lc.warmup_steps || s % lc.env_steps_per_update != 0 || replay.len() < min_replay
+    /// One action per environment: uniform random during the first `random_steps`, else the
+    /// policy's exploration action.
+    fn actions(&mut self) -> Result<Vec<Vec<f64>>> {
+        let rng = &mut self.explore_rng;
+        if self.step < self.lc.random_steps {
+            let act_dim = self.envs.act_dim();
+            return Ok((0..self.envs.len())
+                .map(|_| (0..act_dim).map(|_| rng.random_range(-1.0..=1.0)).collect())
+                .collect());
+        }
+        let actor = self.agent.actor();
+        let (head, std) = (actor.head(), self.agent.explore_std());
+        let params = self.envs.policy_params(actor)?;
+        Ok(params
+            .iter()
+            .map(|p| explore_action(head, p, std, rng))
+            .collect())
+    }
+
+    /// The gradient updates due at the steps after `t0` up to now: one every
+    /// `env_steps_per_update` steps past warm-up, once the buffer holds `min_replay`.
+    fn update(&mut self, t0: u64) -> Result<()> {
+        let lc = self.lc;
+        for s in t0 + 1..=self.step {
+            if s <= lc.warmup_steps
+                || s % lc.env_steps_per_update != 0
+                || self.replay.len() < self.min_replay
             {
                 continue;
             }
-            agent.set_progress(s as f64 / sc.steps as f64);
-            let idx = replay.sample_indices(lc.batch_size, &mut replay_rng);
-            let mut batch = replay.gather(&idx)?;
-            if lc.burn_in > 0 && hid_dim > 0 {
-                burn_in(agent.actor(), &mut batch, &replay.history(&idx, lc.burn_in)?)?;
+            self.agent.set_progress(s as f64 / self.sc.steps as f64);
+            let idx = self.replay.sample_indices(lc.batch_size, &mut self.replay_rng);
+            let mut batch = self.replay.gather(&idx)?;
+            if lc.burn_in > 0 && self.hid_dim > 0 {
+                let history = self.replay.history(&idx, lc.burn_in)?;
+                burn_in(self.agent.actor(), &mut batch, &history)?;
             }
-            let m = agent.update(&batch)?;
-            updates += 1;
-            last_metrics
+            let m = self.agent.update(&batch)?;
+            self.updates += 1;
+            self.last_metrics
                 .keep_latest(&m)
-                .map_err(|(name, v)| diverged(name, v, s))?;
+                .map_err(|(name, v)| self.diverged(name, v, s))?;
         }
-
-        let eval_due = t0 / interval != t / interval || t == sc.steps;
-        let stop = opts.stop.as_ref().is_some_and(|f| f.load(Ordering::SeqCst));
-        if eval_due {
-            let counters = Counters {
-                step: t,
-                updates,
-                episodes: envs.episodes,
-                faults: envs.faults,
-                last_return: envs.last_return,
-            };
-            let tensors = agent.tensors()?;
-            rec.evaluate(
-                sc,
-                &counters,
-                &last_metrics,
-                agent.actor(),
-                &tensors,
-                &mut eval_env,
-            )?;
-        }
-        if eval_due || stop {
-            let mut tensors = agent.tensors()?;
-            let envs_state = envs.save(&mut tensors);
-            let replay_state = if opts.save_buffer {
-                let (rt, meta) = replay.to_tensors()?;
-                let mut h = rec.header.clone();
-                h.step = t;
-                checkpoint::save(&ckpt_dir.join(replay_file(t)), &h, &rt)?;
-                json!(meta)
-            } else {
-                Value::Null
-            };
-            let state = json!({
-                "version": 1,
-                "step": t,
-                "updates": updates,
-                "wall_s": rec.elapsed_s(),
-                "best_tar": finite(rec.best_tar()),
-                "last_metrics": last_metrics.saved(),
-                "explore_rng": rng_to_json(&explore_rng),
-                "replay_rng": rng_to_json(&replay_rng),
-                "agent": agent.extra_state(),
-                "envs": envs_state,
-                "replay": replay_state,
-            });
-            let path = rec.save_last(t, &tensors, &state)?;
-            remove_stale_replays(&ckpt_dir, opts.save_buffer.then_some(t));
-            if stop {
-                return Err(Error::Interrupted {
-                    step: t,
-                    checkpoint: path,
-                    run: dir.to_path_buf(),
-                });
-            }
-        }
-        if t0 / 200 != t / 200 || t == sc.steps {
-            progress.set(
-                t,
-                Some(updates),
-                &format!(
-                    "return {} eval {}",
-                    fmt_short(envs.last_return),
-                    fmt_short(rec.last_tar())
-                ),
-            );
-        }
+        Ok(())
     }
-    progress.finish(&format!("eval TAR {}", fmt_short(rec.last_tar())));
-    Ok(rec.outcome(sc.steps))
-}
 
-/// Delete replay files other than the one `last.safetensors` names (best effort: a leftover
-/// file is only disk space).
-fn remove_stale_replays(ckpt_dir: &Path, keep: Option<u64>) {
-    let keep = keep.map(replay_file);
-    let Ok(entries) = std::fs::read_dir(ckpt_dir) else {
-        return;
-    };
-    for e in entries.flatten() {
-        let name = e.file_name().to_string_lossy().into_owned();
-        if name.starts_with("replay-")
-            && name.ends_with(".safetensors")
-            && Some(&name) != keep.as_ref()
-        {
-            let _ = std::fs::remove_file(e.path());
-        }
+    /// Evaluate the policy, write the progress.csv row and, on a new best TAR, the best
+    /// checkpoint.
+    fn evaluate(&mut self) -> Result<()> {
+        let counters = Counters {
+            step: self.step,
+            updates: self.updates,
+            episodes: self.envs.episodes,
+            faults: self.envs.faults,
+            last_return: self.envs.last_return,
+        };
+        let tensors = self.agent.tensors()?;
+        let actor = self.agent.actor();
+        let metrics = &self.last_metrics;
+        self.rec
+            .evaluate(self.sc, &counters, metrics, actor, &tensors, &mut self.eval_env)
     }
-}
 
-pub fn fmt_short(x: f64) -> String {
-    if x.is_nan() {
-        "-".into()
-    } else {
-        format!("{x:.2}")
+    /// Write `last.safetensors` with the resume state (with `--save-buffer` the buffer first,
+    /// then drop older buffer files); its path.
+    fn checkpoint(&mut self) -> Result<PathBuf> {
+        let t = self.step;
+        let mut tensors = self.agent.tensors()?;
+        let envs = self.envs.save(&mut tensors);
+        let replay = match self.opts.save_buffer {
+            true => Some(self.save_replay()?),
+            false => None,
+        };
+        let state = ResumeState {
+            version: resume::VERSION,
+            step: t,
+            updates: self.updates,
+            wall_s: self.rec.elapsed_s(),
+            best_tar: finite(self.rec.best_tar()),
+            last_metrics: self.last_metrics.saved(),
+            explore_rng: RngState::of(&self.explore_rng),
+            replay_rng: RngState::of(&self.replay_rng),
+            agent: self.agent.extra_state(),
+            envs,
+            replay,
+        };
+        let json = serde_json::to_string(&state).expect("a resume state serialises");
+        let path = self.rec.save_last(t, &tensors, &json)?;
+        let keep = self.opts.save_buffer.then_some(t);
+        remove_stale_replays(self.rec.checkpoint_dir(), keep);
+        Ok(path)
+    }
+
+    /// `replay-<step>.safetensors`; the counters that go into the resume state.
+    fn save_replay(&self) -> Result<ReplayMeta> {
+        let (tensors, meta) = self.replay.to_tensors()?;
+        let mut header = self.rec.header.clone();
+        header.step = self.step;
+        let path = self.rec.checkpoint_dir().join(replay_file(self.step));
+        checkpoint::save(&path, &header, &tensors)?;
+        Ok(meta)
+    }
+
+    fn diverged(&self, what: &str, v: f64, step: u64) -> Error {
+        Error::Diverged(format!(
+            "{what} became {v} at step {step}; the last good checkpoint is in {}",
+            self.rec.checkpoint_dir().display()
+        ))
+    }
+
+    fn outcome(&self) -> TrainOutcome {
+        TrainOutcome {
+            steps: self.sc.steps,
+            final_tar: self.rec.last_tar(),
+            final_fluct: self.rec.last_fluct(),
+            best_tar: self.rec.best_tar(),
+            wall_s: self.rec.elapsed_s(),
+        }
     }
 }

@@ -1,0 +1,327 @@
+//! What the loop writes at each evaluation: the `progress.csv` row (and `progress.png`), and
+//! the `best` and `last` checkpoints. [`Recorder`] evaluates with the run's evaluation seeds,
+//! keeps the best TAR and the run's clock; [`ProgressLog`] owns the CSV, also across a resume.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use candle_core::Tensor;
+use rand::SeedableRng;
+use rand_chacha::ChaCha12Rng;
+
+use crate::algos::metrics::Metrics;
+use crate::checkpoint::{self, Header};
+use crate::envs::NoisyEnv;
+use crate::metrics::{Evaluation, evaluate_with};
+use crate::nets::Actor;
+use crate::params::{SEED_EVAL_ENV, SEED_EVAL_NOISE, sub_seed};
+use crate::rundir::{CHECKPOINT_DIR, PROGRESS_FILE, write_atomic};
+use crate::scenario::Scenario;
+use crate::{Error, Result};
+
+/// progress.csv's columns before the update metrics.
+const COUNTER_COLUMNS: [&str; 6] = [
+    "step",
+    "wall_s",
+    "updates",
+    "episodes",
+    "physics_faults",
+    "train_return",
+];
+
+/// progress.csv's evaluation columns, after the update metrics.
+const EVAL_COLUMNS: [&str; 4] = [
+    "eval_tar",
+    "eval_tar_std",
+    "eval_fluctuation",
+    "eval_fluctuation_std",
+];
+
+/// progress.csv's extra columns for nets with an ODE state ([`crate::scenario::EvalConfig`]).
+pub const STATELESS_COLUMNS: [&str; 4] = [
+    "eval_tar_stateless",
+    "eval_tar_stateless_std",
+    "eval_fluctuation_stateless",
+    "eval_fluctuation_stateless_std",
+];
+
+pub struct ProgressLog {
+    path: PathBuf,
+    rows: Vec<String>,
+    /// The update metrics' columns, by name.
+    metric_names: Vec<&'static str>,
+    /// The rows carry the four `*_stateless` evaluation columns.
+    stateless: bool,
+}
+
+impl ProgressLog {
+    fn header(metric_names: &[&str], stateless: bool) -> String {
+        let mut header: Vec<&str> = COUNTER_COLUMNS.to_vec();
+        header.extend_from_slice(metric_names);
+        header.extend_from_slice(&EVAL_COLUMNS);
+        if stateless {
+            header.extend_from_slice(&STATELESS_COLUMNS);
+        }
+        header.join(",")
+    }
+
+    /// An empty log (nothing is written before the first row).
+    pub fn new(dir: &Path, metric_names: Vec<&'static str>, stateless: bool) -> Self {
+        ProgressLog {
+            path: dir.join(PROGRESS_FILE),
+            rows: vec![Self::header(&metric_names, stateless)],
+            metric_names,
+            stateless,
+        }
+    }
+
+    /// The rows of an interrupted run up to `step`; later rows (evaluated after the checkpoint
+    /// the run resumes from) are dropped, so no step appears twice. A file written with or
+    /// without the stateless columns keeps its own layout (runs from before they existed resume).
+    pub fn resume(&mut self, step: u64) -> Result<()> {
+        let path = &self.path;
+        let text = match std::fs::read_to_string(path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
+            Err(source) => {
+                let path = path.clone();
+                return Err(Error::Read { path, source });
+            }
+        };
+        let mut lines = text.lines();
+        if let Some(first) = lines.next()
+            && first != self.rows[0]
+        {
+            if first != Self::header(&self.metric_names, !self.stateless) {
+                return Err(Error::config(format!(
+                    "{} has another header than this run writes; it belongs to another algorithm",
+                    path.display()
+                )));
+            }
+            self.stateless = !self.stateless;
+            self.rows[0] = first.to_string();
+        }
+        for line in lines {
+            let s: Option<u64> = line.split(',').next().and_then(|v| v.parse().ok());
+            match s {
+                Some(s) if s <= step => self.rows.push(line.to_string()),
+                Some(_) => {}
+                None => {
+                    return Err(Error::config(format!(
+                        "{} has a malformed row '{line}'",
+                        path.display()
+                    )));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn push(&mut self, fields: &[String]) -> Result<()> {
+        self.rows.push(fields.join(","));
+        let mut text = self.rows.join("\n");
+        text.push('\n');
+        write_atomic(&self.path, text.as_bytes())?;
+        self.plot()
+    }
+
+    /// `progress.png` beside the CSV, redrawn at every evaluation ([`crate::curves`]).
+    fn plot(&self) -> Result<()> {
+        let text = self.rows.join("\n");
+        let origin = self.path.display().to_string();
+        let curves = crate::curves::run_curves("eval", &text, &origin, false)?;
+        crate::curves::draw(&curves, &self.path.with_file_name("progress.png"))
+    }
+}
+
+fn fmt(x: f64) -> String {
+    if x.is_nan() {
+        String::new()
+    } else {
+        format!("{x}")
+    }
+}
+
+/// A value for the progress line: two decimals, `-` for none.
+pub fn fmt_short(x: f64) -> String {
+    if x.is_nan() {
+        "-".into()
+    } else {
+        format!("{x:.2}")
+    }
+}
+
+/// The four evaluation columns of `ev`.
+fn eval_fields(ev: &Evaluation) -> [String; 4] {
+    [
+        fmt(ev.tar),
+        fmt(ev.tar_std),
+        fmt(ev.fluct),
+        fmt(ev.fluct_std),
+    ]
+}
+
+/// Counters a loop reports with each evaluation row.
+pub struct Counters {
+    pub step: u64,
+    pub updates: u64,
+    pub episodes: u64,
+    /// Training steps that ended in a physics fault so far.
+    pub faults: u64,
+    /// Return of the last finished training episode (NaN before the first).
+    pub last_return: f64,
+}
+
+/// What every training loop does at an evaluation: evaluate with the run's evaluation seeds,
+/// append the `progress.csv` row, keep the last and best checkpoints.
+pub struct Recorder {
+    log: ProgressLog,
+    ckpt_dir: PathBuf,
+    pub header: Header,
+    start: Instant,
+    best_tar: f64,
+    last_tar: f64,
+    last_fluct: f64,
+}
+
+impl Recorder {
+    /// `metric_names`: the update metrics' columns; `stateless`: also evaluate with the
+    /// recurrent state zeroed every step (nets with a state). Writes nothing yet.
+    pub fn new(
+        dir: &Path,
+        metric_names: Vec<&'static str>,
+        header: Header,
+        stateless: bool,
+    ) -> Self {
+        Recorder {
+            log: ProgressLog::new(dir, metric_names, stateless),
+            ckpt_dir: dir.join(CHECKPOINT_DIR),
+            header,
+            start: Instant::now(),
+            best_tar: f64::NEG_INFINITY,
+            last_tar: f64::NAN,
+            last_fluct: f64::NAN,
+        }
+    }
+
+    /// Create the checkpoint directory (a fresh run).
+    pub fn create_dir(&self) -> Result<()> {
+        std::fs::create_dir_all(&self.ckpt_dir).map_err(|source| Error::Write {
+            path: self.ckpt_dir.clone(),
+            source,
+        })
+    }
+
+    /// Continue an interrupted run: its rows up to `step`, its best TAR and its clock.
+    pub fn resume(&mut self, step: u64, best_tar: f64, wall_s: f64) -> Result<()> {
+        self.log.resume(step)?;
+        self.best_tar = best_tar;
+        self.start = Instant::now()
+            .checked_sub(Duration::from_secs_f64(wall_s.max(0.0)))
+            .unwrap_or_else(Instant::now);
+        Ok(())
+    }
+
+    pub fn elapsed_s(&self) -> f64 {
+        self.start.elapsed().as_secs_f64()
+    }
+
+    pub fn best_tar(&self) -> f64 {
+        self.best_tar
+    }
+
+    /// TAR and fluctuation of the latest evaluation (NaN before the first).
+    pub fn last_tar(&self) -> f64 {
+        self.last_tar
+    }
+
+    pub fn last_fluct(&self) -> f64 {
+        self.last_fluct
+    }
+
+    pub fn checkpoint_dir(&self) -> &Path {
+        &self.ckpt_dir
+    }
+
+    /// Write `last.safetensors` at `step` with the loop's resume state (JSON) in its metadata.
+    pub fn save_last(
+        &mut self,
+        step: u64,
+        tensors: &HashMap<String, Tensor>,
+        resume: &str,
+    ) -> Result<PathBuf> {
+        self.header.step = step;
+        let path = self.ckpt_dir.join("last.safetensors");
+        let meta = HashMap::from([("resume".to_string(), resume.to_string())]);
+        checkpoint::save_with_meta(&path, &self.header, tensors, &meta)?;
+        Ok(path)
+    }
+
+    /// Evaluate `actor`, write the row and, on a new best TAR, `best.safetensors` (`tensors` is
+    /// every tensor of the run). `last.safetensors` is the loop's, see [`Recorder::save_last`].
+    pub fn evaluate(
+        &mut self,
+        sc: &Scenario,
+        c: &Counters,
+        metrics: &Metrics,
+        actor: &dyn Actor,
+        tensors: &HashMap<String, Tensor>,
+        eval_env: &mut NoisyEnv,
+    ) -> Result<()> {
+        let ev = seeded_evaluation(sc, actor, eval_env, true)?;
+        if !ev.tar.is_finite() {
+            return Err(Error::Diverged(format!(
+                "the evaluation return became {} at step {}; the last good checkpoint is in {}",
+                ev.tar,
+                c.step,
+                self.ckpt_dir.display()
+            )));
+        }
+        let mut row = self.counter_fields(c);
+        // By name, in the header's order.
+        let names = &self.log.metric_names;
+        row.extend(names.iter().map(|n| fmt(metrics.get(n).unwrap_or(f64::NAN))));
+        row.extend(eval_fields(&ev));
+        if self.log.stateless {
+            // The same episodes (seeds), so the two columns differ only by the state protocol.
+            row.extend(eval_fields(&seeded_evaluation(sc, actor, eval_env, false)?));
+        }
+        // The row first: a crash before the checkpoints are written resumes from the previous
+        // checkpoint, which drops this row and evaluates again; never the other way round.
+        self.log.push(&row)?;
+        self.header.step = c.step;
+        if ev.tar > self.best_tar {
+            self.best_tar = ev.tar;
+            let path = self.ckpt_dir.join("best.safetensors");
+            checkpoint::save(&path, &self.header, tensors)?;
+        }
+        self.last_tar = ev.tar;
+        self.last_fluct = ev.fluct;
+        Ok(())
+    }
+
+    fn counter_fields(&self, c: &Counters) -> Vec<String> {
+        vec![
+            c.step.to_string(),
+            format!("{:.3}", self.start.elapsed().as_secs_f64()),
+            c.updates.to_string(),
+            c.episodes.to_string(),
+            c.faults.to_string(),
+            fmt(c.last_return),
+        ]
+    }
+}
+
+/// The run's evaluation episodes (the same seeds every time), with the recurrent state carried
+/// or, `carry = false`, zeroed every step.
+fn seeded_evaluation(
+    sc: &Scenario,
+    actor: &dyn Actor,
+    eval_env: &mut NoisyEnv,
+    carry: bool,
+) -> Result<Evaluation> {
+    let mut rng = ChaCha12Rng::seed_from_u64(sub_seed(sc.seed, SEED_EVAL_ENV));
+    eval_env.reseed_noise(sub_seed(sc.seed, SEED_EVAL_NOISE));
+    evaluate_with(actor, eval_env, sc.eval.episodes, &mut rng, carry)
+}
