@@ -25,14 +25,16 @@ fn no_import_cycles() {
 #[test]
 fn only_the_layers_above_the_scenario_import_it() {
     let (_, graph) = tool("modcycles.py", &["--graph"]);
-    let above = ["trainer", "trained", "ablation::grid", "ablation::run", "fluctuation"];
+    // The layers above it (and their submodules): the loop, a trained run, grids, figures.
+    let above = ["trainer", "trained", "ablation", "fluctuation", "commands"];
     for line in graph.lines() {
         let Some((from, to)) = line.split_once(" -> ") else {
             continue;
         };
         if to == "scenario" {
+            let top = from.split("::").next().unwrap_or(from);
             assert!(
-                above.contains(&from) || from.starts_with("commands"),
+                above.contains(&top),
                 "{from} imports the scenario but sits below it"
             );
         }
