@@ -3,9 +3,7 @@ use std::path::Path;
 use anyhow::{Context, Result, bail};
 
 use smode::trainer::{self, TrainOptions};
-use smode::rundir::{
-    CHECKPOINT_DIR, CONFIG_FILE, create_run_dir, now_secs, utc_stamp, write_atomic,
-};
+use smode::rundir::{CONFIG_FILE, create_run_dir, now_secs, utc_stamp, write_atomic};
 use smode::scenario::Scenario;
 
 use crate::cli::{Cli, TrainArgs};
@@ -99,21 +97,11 @@ fn resume(cli: &Cli, a: &TrainArgs, dir: &Path, overrides: &[(String, String)]) 
             "--resume: {key} would change from {was} to {now}; only --steps may change when resuming"
         );
     }
-    let last = dir.join(CHECKPOINT_DIR).join("last.safetensors");
-    if !last.is_file() {
-        bail!(
-            "--resume: {} is missing: the run stopped before its first checkpoint; start it again without --resume",
-            last.display()
-        );
-    }
-    let meta = smode::checkpoint::verify(&last)?;
-    let at: u64 = meta.get("step").and_then(|s| s.parse().ok()).unwrap_or(0);
-    if at >= wanted.steps {
-        bail!(
-            "--resume: the run already reached step {at} of {}; pass a larger --steps to train further",
-            wanted.steps
-        );
-    }
+    smode::trainer::resume::continuable(dir, wanted.steps).map_err(|e| match e {
+        // A damaged checkpoint names itself; the two plain refusals say which flag they answer.
+        smode::Error::Config(msg) => anyhow::anyhow!("--resume: {msg}"),
+        other => other.into(),
+    })?;
     if wanted.steps != original.steps {
         write_atomic(&cfg, wanted.to_yaml().as_bytes())?;
     }

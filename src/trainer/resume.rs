@@ -55,9 +55,10 @@ pub struct ResumePoint {
     pub state: ResumeState,
 }
 
-/// Read the resume point of the run in `dir`, checked against this run: the same task, net,
-/// algorithm and sizes (`header`), and a step before the budget `steps`.
-pub fn read(dir: &Path, header: &Header, steps: u64) -> Result<ResumePoint> {
+/// The step the run in `dir` continues from, checked without loading its tensors: its last
+/// checkpoint exists, is intact, and is before the budget `steps`. `smode train --resume` asks
+/// this before it rewrites the run's config; [`read`] asks it again.
+pub fn continuable(dir: &Path, steps: u64) -> Result<u64> {
     let path = dir.join(CHECKPOINT_DIR).join("last.safetensors");
     if !path.is_file() {
         return Err(Error::config(format!(
@@ -65,6 +66,21 @@ pub fn read(dir: &Path, header: &Header, steps: u64) -> Result<ResumePoint> {
             path.display()
         )));
     }
+    let meta = checkpoint::verify(&path)?;
+    let at: u64 = meta.get("step").and_then(|s| s.parse().ok()).unwrap_or(0);
+    if at >= steps {
+        return Err(Error::config(format!(
+            "the run already reached step {at} of {steps}; pass a larger --steps to train further"
+        )));
+    }
+    Ok(at)
+}
+
+/// Read the resume point of the run in `dir`, checked against this run: the same task, net,
+/// algorithm and sizes (`header`), and a step before the budget `steps` ([`continuable`]).
+pub fn read(dir: &Path, header: &Header, steps: u64) -> Result<ResumePoint> {
+    continuable(dir, steps)?;
+    let path = dir.join(CHECKPOINT_DIR).join("last.safetensors");
     let loaded = checkpoint::load(&path)?;
     checkpoint::check_header(
         &path,
@@ -85,12 +101,6 @@ pub fn read(dir: &Path, header: &Header, steps: u64) -> Result<ResumePoint> {
         bad("holds no resume state (written by an smode without resume); it can be evaluated but not continued".into())
     })?;
     let state = parse(text).map_err(bad)?;
-    if state.step >= steps {
-        return Err(Error::config(format!(
-            "the run already reached step {} of {steps}; pass a larger --steps to train further",
-            state.step
-        )));
-    }
     Ok(ResumePoint {
         path: path.clone(),
         tensors: loaded.tensors,
