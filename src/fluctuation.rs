@@ -149,6 +149,8 @@ fn trace_with(
             let state = env.inner.true_state();
             let a = act(&obs, &state, t == 0)?;
             let st = env.step(&a)?;
+            // The trace holds the action the task applied (after a training-mode filter).
+            let a = env.last_applied_action().unwrap_or(a);
             rows.push(StepRow {
                 episode: ep,
                 t,

@@ -268,7 +268,7 @@ pub fn run_episodes(
         for t in 0..env.max_steps() {
             let a = act(&obs, &env.true_state(), t == 0)?;
             let st = env.step(&a)?;
-            actions.push(a);
+            actions.push(env.last_applied_action().unwrap_or(a));
             ret += st.reward;
             obs = st.obs;
             if st.terminated {

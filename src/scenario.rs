@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use serde_yaml_ng::Value;
 
 use crate::algos::AlgoKind;
+use crate::algos::caps::CapsConfig;
 use crate::algos::dsac::DsacConfig;
 use crate::algos::infadp::InfadpConfig;
 use crate::algos::sac::SacConfig;
@@ -42,6 +43,9 @@ pub struct Scenario {
     pub dsac: DsacConfig,
     pub sac: SacConfig,
     pub td3: Td3Config,
+    /// CAPS' temporal and spatial smoothness terms on the actor loss, for every algorithm
+    /// (off by default).
+    pub caps: CapsConfig,
     pub eval: EvalConfig,
     /// A named set of settings applied under the file and the overrides (`preset: literal`: the
     /// paper's recurrent-state protocol read literally, docs/networks.md).
@@ -92,6 +96,7 @@ impl Default for Scenario {
             dsac: DsacConfig::default(),
             sac: SacConfig::default(),
             td3: Td3Config::default(),
+            caps: CapsConfig::default(),
             eval: EvalConfig::default(),
             preset: Preset::Default,
         }
@@ -235,6 +240,7 @@ impl Scenario {
         self.noise.validate()?;
         self.nets.validate()?;
         self.infadp.validate()?;
+        self.caps.validate()?;
         self.dsac.validate()?;
         self.sac.validate()?;
         self.td3.validate()?;

@@ -111,25 +111,29 @@ pub fn make_agent(
             })?;
             let a = Infadp::new(
                 &sc.infadp, sc.net, &sc.nets, obs_dim, act_dim, model, &sc.noise, seed, noise_seed,
-            )?;
+            )?
+            .with_caps(sc.caps);
             (Box::new(a), sc.infadp.loop_config())
         }
         AlgoKind::Dsac => {
             let a = Dsac::new(
                 &sc.dsac, sc.net, &sc.nets, obs_dim, act_dim, seed, noise_seed,
-            )?;
+            )?
+            .with_caps(sc.caps);
             (Box::new(a), sc.dsac.loop_)
         }
         AlgoKind::Sac => {
             let a = Sac::new(
                 &sc.sac, sc.net, &sc.nets, obs_dim, act_dim, seed, noise_seed,
-            )?;
+            )?
+            .with_caps(sc.caps);
             (Box::new(a), sc.sac.loop_)
         }
         AlgoKind::Td3 => {
             let a = Td3::new(
                 &sc.td3, sc.net, &sc.nets, obs_dim, act_dim, seed, noise_seed,
-            )?;
+            )?
+            .with_caps(sc.caps);
             (Box::new(a), sc.td3.loop_)
         }
     })

@@ -39,6 +39,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
 use serde::{Deserialize, Deserializer, Serialize};
 
+use super::caps::{self, CapsConfig, caps_terms};
 use super::metrics::Metrics;
 use super::offpolicy::{
     ActorOptim, OffPolicyAgent, TwinCritic, agent_tensors, backward_detached, normal_tensor,
@@ -280,6 +281,9 @@ pub struct DsacMetrics {
     pub entropy: f64,
     /// The actor's penalty (SmODE's λ terms; 0 for most nets).
     pub penalty: f64,
+    /// CAPS' L_T and L_S, unweighted (columns only when CAPS is on).
+    pub caps_temporal: f64,
+    pub caps_spatial: f64,
 }
 
 impl DsacMetrics {
@@ -293,6 +297,8 @@ impl DsacMetrics {
         alpha: f64::NAN,
         entropy: f64::NAN,
         penalty: f64::NAN,
+        caps_temporal: f64::NAN,
+        caps_spatial: f64::NAN,
     };
 
     pub fn named(&self) -> Metrics {
@@ -325,6 +331,8 @@ pub struct Dsac {
     act_dim: usize,
     iteration: u64,
     rng: ChaCha12Rng,
+    /// CAPS' smoothness terms on the actor loss (off by default).
+    caps: CapsConfig,
 }
 
 /// DSAC-T's non-tensor resume state. σ̄ is kept in f64 here: the f32 tensor copy in the
@@ -385,6 +393,7 @@ impl Dsac {
             act_dim,
             iteration: 0,
             rng: ChaCha12Rng::seed_from_u64(noise_seed),
+            caps: CapsConfig::default(),
         })
     }
 
@@ -394,6 +403,12 @@ impl Dsac {
 
     pub fn sigma_bar(&self) -> Option<[f64; 2]> {
         self.sigma_bar
+    }
+
+    /// The same agent with CAPS' terms on its actor loss.
+    pub fn with_caps(mut self, caps: CapsConfig) -> Self {
+        self.caps = caps;
+        self
     }
 
     pub fn update(&mut self, b: &Batch) -> Result<DsacMetrics> {
@@ -448,7 +463,23 @@ impl Dsac {
             let q_new = mean_and_std(&self.critic.forward(&b.obs, &a_new, true)?)?.0;
             let q_min = q_new.min(0)?;
             let objective = ((&logp * alpha)? - q_min)?.mean_all()?;
-            let loss_pi = (&objective + &pi.penalty)?;
+            let mut loss_pi = (&objective + &pi.penalty)?;
+            if self.caps.enabled() {
+                let (o, h) = (&b.obs, b.hid.as_ref());
+                let (p, s) = (&pi.params, pi.state.as_ref());
+                let t = caps_terms(
+                    &self.caps,
+                    &*self.actor,
+                    o,
+                    h,
+                    p,
+                    &b.next_obs,
+                    s,
+                    &mut self.rng,
+                )?;
+                loss_pi = (loss_pi + &t.loss)?;
+                (m.caps_temporal, m.caps_spatial) = t.values()?;
+            }
             let loss_alpha = self.temperature.loss(&logp)?;
             m.actor_loss = scalar(&objective)?;
             m.entropy = -scalar(&logp.mean_all()?)?;
@@ -472,10 +503,16 @@ impl OffPolicyAgent for Dsac {
         self.actor.as_ref()
     }
     fn metric_columns(&self) -> Metrics {
-        DsacMetrics::UNSET.named()
+        caps::with_columns(&self.caps, DsacMetrics::UNSET.named(), f64::NAN, f64::NAN)
     }
     fn update(&mut self, batch: &Batch) -> Result<Metrics> {
-        Ok(Dsac::update(self, batch)?.named())
+        let m = Dsac::update(self, batch)?;
+        Ok(caps::with_columns(
+            &self.caps,
+            m.named(),
+            m.caps_temporal,
+            m.caps_spatial,
+        ))
     }
     fn tensors(&self) -> candle_core::Result<HashMap<String, Tensor>> {
         let mut out = agent_tensors(&self.vars, &self.actor_opt, &self.critic_opt)?;

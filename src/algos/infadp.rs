@@ -19,6 +19,7 @@ use serde::{Deserialize, Serialize};
 use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
 
+use super::caps::{self, CapsConfig, caps_terms};
 use super::metrics::Metrics;
 use super::offpolicy::{ActorOptim, OffPolicyAgent, agent_tensors, restore_agent_tensors};
 use super::replay::Batch;
@@ -229,6 +230,21 @@ pub struct Infadp {
     iteration: u64,
     /// Weight on the actor's penalty now, from `penalty_warmup` and the run's progress.
     penalty_scale: f64,
+    /// CAPS' smoothness terms on the actor loss (off by default).
+    caps: CapsConfig,
+}
+
+/// One model rollout: the return and what the actor's first step produced.
+struct Rollout {
+    /// G [B].
+    g: Tensor,
+    /// The actor's penalty at o_0.
+    penalty: Tensor,
+    /// The recurrent state the actor started from at o_0 (None: zero), its output there and
+    /// the state it left.
+    start_state: Option<Tensor>,
+    first_params: Tensor,
+    first_state: Option<Tensor>,
 }
 
 /// What one INFADP update reports, in its progress.csv column order. Critic and actor steps
@@ -241,6 +257,9 @@ pub struct InfadpMetrics {
     pub actor_loss: f64,
     /// The actor's penalty at o_0, before its warm-up weight.
     pub penalty: f64,
+    /// CAPS' L_T and L_S, unweighted (columns only when CAPS is on).
+    pub caps_temporal: f64,
+    pub caps_spatial: f64,
 }
 
 impl InfadpMetrics {
@@ -248,6 +267,8 @@ impl InfadpMetrics {
         critic_loss: f64::NAN,
         actor_loss: f64::NAN,
         penalty: f64::NAN,
+        caps_temporal: f64::NAN,
+        caps_spatial: f64::NAN,
     };
 
     pub fn named(&self) -> Metrics {
@@ -323,12 +344,12 @@ impl Infadp {
             rng: ChaCha12Rng::seed_from_u64(noise_seed),
             iteration: 0,
             penalty_scale: cfg.penalty_scale(0.0),
+            caps: CapsConfig::default(),
         })
     }
 
     /// The N-step model return G from true states `s0` whose observations are `o0`.
-    /// Returns (G [B], V(o0) [B], actor penalty at o0).
-    fn rollout(&mut self, s0: &Tensor, o0: &Tensor) -> candle_core::Result<(Tensor, Tensor)> {
+    fn rollout(&mut self, s0: &Tensor, o0: &Tensor) -> candle_core::Result<Rollout> {
         let b = s0.dim(0)?;
         let dev = s0.device();
         let mut state = s0.clone();
@@ -346,11 +367,14 @@ impl Infadp {
                 actor_state = out.state.map(|s| s.detach());
             }
         }
+        let start_state = actor_state.clone();
+        let mut first = None;
         for k in 0..self.cfg.forward_step {
             // Every sample starts from the zero recurrent state (paper §3.1).
             let out = self.actor.forward(&obs, actor_state.as_ref(), k == 0)?;
             if k == 0 {
-                penalty = out.penalty;
+                penalty = out.penalty.clone();
+                first = Some((out.params.clone(), out.state.clone()));
             }
             if self.cfg.rollout_state == RolloutState::Carry {
                 actor_state = out.state;
@@ -369,13 +393,30 @@ impl Infadp {
         }
         let v_end = self.critic_target.forward(&obs)?;
         let g = (ret + ((v_end * alive)? * discount)?)?;
-        Ok((g, penalty))
+        let (first_params, first_state) = first.expect("forward_step >= 1 (validated)");
+        Ok(Rollout {
+            g,
+            penalty,
+            start_state,
+            first_params,
+            first_state,
+        })
     }
 
-    /// A tensor of the run's observation noise in the shape of `obs` (constant: no gradient).
+    /// A tensor of the run's observation noise in the shape of `obs` (constant: no gradient),
+    /// zero on the model's clean observation tail.
     fn noise_like(&mut self, obs: &Tensor) -> candle_core::Result<Tensor> {
         let mut v = vec![0.0f64; obs.elem_count()];
-        self.noise.add(&mut v, &mut self.rng);
+        let cols = obs.dim(1)?;
+        let tail = self.model.clean_obs_tail();
+        if tail == 0 {
+            self.noise.add(&mut v, &mut self.rng);
+        } else {
+            for row in v.chunks_mut(cols) {
+                self.noise
+                    .add(&mut row[..cols.saturating_sub(tail)], &mut self.rng);
+            }
+        }
         Tensor::from_vec(v, obs.shape(), obs.device())?.to_dtype(obs.dtype())
     }
 
@@ -388,11 +429,17 @@ impl Infadp {
         self.penalty_scale = self.cfg.penalty_scale(progress);
     }
 
+    /// The same agent with CAPS' terms on its actor loss.
+    pub fn with_caps(mut self, caps: CapsConfig) -> Self {
+        self.caps = caps;
+        self
+    }
+
     pub fn update(&mut self, batch: &Batch) -> Result<InfadpMetrics> {
         let pev = self.iteration % 2 == 0;
         self.iteration += 1;
         if pev {
-            let (g, _) = self.rollout(&batch.state, &batch.obs)?;
+            let g = self.rollout(&batch.state, &batch.obs)?.g;
             let v = self.critic.forward(&batch.obs)?;
             let loss = (v - g.detach())?.sqr()?.mean_all()?;
             let grads = loss.backward()?;
@@ -403,16 +450,35 @@ impl Infadp {
                 ..InfadpMetrics::UNSET
             })
         } else {
-            let (g, penalty) = self.rollout(&batch.state, &batch.obs)?;
-            let objective = g.mean_all()?.neg()?;
-            let loss = (&objective + (&penalty * self.penalty_scale)?)?;
+            let r = self.rollout(&batch.state, &batch.obs)?;
+            let objective = r.g.mean_all()?.neg()?;
+            let mut loss = (&objective + (&r.penalty * self.penalty_scale)?)?;
+            let mut m = InfadpMetrics {
+                actor_loss: scalar(&objective)?,
+                penalty: scalar(&r.penalty)?,
+                ..InfadpMetrics::UNSET
+            };
+            if self.caps.enabled() {
+                // s_t is the replayed o_0 and s_{t+1} the replayed next observation, as in the
+                // model-free algorithms; the actor state is the rollout's at o_0.
+                let (o, h) = (&batch.obs, r.start_state.as_ref());
+                let (p, s) = (&r.first_params, r.first_state.as_ref());
+                let t = caps_terms(
+                    &self.caps,
+                    &*self.actor,
+                    o,
+                    h,
+                    p,
+                    &batch.next_obs,
+                    s,
+                    &mut self.rng,
+                )?;
+                loss = (loss + &t.loss)?;
+                (m.caps_temporal, m.caps_spatial) = t.values()?;
+            }
             let grads = loss.backward()?;
             self.actor_opt.step(&grads)?;
-            Ok(InfadpMetrics {
-                actor_loss: scalar(&objective)?,
-                penalty: scalar(&penalty)?,
-                ..InfadpMetrics::UNSET
-            })
+            Ok(m)
         }
     }
 }
@@ -425,10 +491,16 @@ impl OffPolicyAgent for Infadp {
         self.actor.as_ref()
     }
     fn metric_columns(&self) -> Metrics {
-        InfadpMetrics::UNSET.named()
+        caps::with_columns(&self.caps, InfadpMetrics::UNSET.named(), f64::NAN, f64::NAN)
     }
     fn update(&mut self, batch: &Batch) -> Result<Metrics> {
-        Ok(Infadp::update(self, batch)?.named())
+        let m = Infadp::update(self, batch)?;
+        Ok(caps::with_columns(
+            &self.caps,
+            m.named(),
+            m.caps_temporal,
+            m.caps_spatial,
+        ))
     }
     fn tensors(&self) -> candle_core::Result<HashMap<String, Tensor>> {
         agent_tensors(&self.vars, &self.actor_opt, &self.critic_opt)
@@ -585,8 +657,8 @@ mod tests {
         let b = batch();
         let g = |cfg: &InfadpConfig, noise: &NoiseSpec| {
             let mut a = lqr_agent(cfg, crate::nets::NetKind::Mlp, &nets, noise);
-            let (g1, _) = a.rollout(&b.state, &b.obs).unwrap();
-            let (g2, _) = a.rollout(&b.state, &b.obs).unwrap();
+            let g1 = a.rollout(&b.state, &b.obs).unwrap().g;
+            let g2 = a.rollout(&b.state, &b.obs).unwrap().g;
             (g1.to_vec1::<f32>().unwrap(), g2.to_vec1::<f32>().unwrap())
         };
         let off = InfadpConfig {

@@ -12,6 +12,12 @@ impl Metrics {
         Metrics(entries)
     }
 
+    /// This set with one more column at the end.
+    pub fn with(mut self, name: &'static str, value: f64) -> Self {
+        self.0.push((name, value));
+        self
+    }
+
     /// The column names, in order.
     pub fn names(&self) -> Vec<&'static str> {
         self.0.iter().map(|(n, _)| *n).collect()

@@ -11,8 +11,10 @@
 //! * [`vars`]: variables by name (target copies, saving and restoring variables and Adam
 //!   state); [`saved`]: the typed non-tensor resume state.
 //! * [`collect`]: the environments a run acts in; [`replay`]: the replay buffer.
+//! * [`caps`]: the CAPS smoothness terms any algorithm adds to its actor loss.
 //! * [`kind`]: the algorithm names.
 
+pub mod caps;
 pub mod collect;
 pub mod dsac;
 pub mod infadp;

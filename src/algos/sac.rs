@@ -20,6 +20,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
 use serde::{Deserialize, Deserializer, Serialize};
 
+use super::caps::{self, CapsConfig, caps_terms};
 use super::metrics::Metrics;
 use super::offpolicy::{
     ActorOptim, OffPolicyAgent, TwinCritic, agent_tensors, backward_detached, normal_tensor,
@@ -148,6 +149,9 @@ pub struct SacMetrics {
     pub entropy: f64,
     /// The actor's penalty (SmODE's λ terms; 0 for most nets).
     pub penalty: f64,
+    /// CAPS' L_T and L_S, unweighted (columns only when CAPS is on).
+    pub caps_temporal: f64,
+    pub caps_spatial: f64,
 }
 
 impl SacMetrics {
@@ -158,6 +162,8 @@ impl SacMetrics {
         alpha: f64::NAN,
         entropy: f64::NAN,
         penalty: f64::NAN,
+        caps_temporal: f64::NAN,
+        caps_spatial: f64::NAN,
     };
 
     pub fn named(&self) -> Metrics {
@@ -184,6 +190,8 @@ pub struct Sac {
     temperature: Temperature,
     act_dim: usize,
     rng: ChaCha12Rng,
+    /// CAPS' smoothness terms on the actor loss (off by default).
+    caps: CapsConfig,
 }
 
 /// SAC's non-tensor resume state: the generator of the noise drawn inside updates.
@@ -232,7 +240,14 @@ impl Sac {
             temperature,
             act_dim,
             rng: ChaCha12Rng::seed_from_u64(noise_seed),
+            caps: CapsConfig::default(),
         })
+    }
+
+    /// The same agent with CAPS' terms on its actor loss.
+    pub fn with_caps(mut self, caps: CapsConfig) -> Self {
+        self.caps = caps;
+        self
     }
 
     pub fn update(&mut self, b: &Batch) -> Result<SacMetrics> {
@@ -260,7 +275,24 @@ impl Sac {
         let (a_new, logp) = tanh_gauss(&pi.params, &eps)?;
         let q_min = self.critic.q(&b.obs, &a_new, true)?.min(0)?;
         let objective = ((&logp * alpha)? - q_min)?.mean_all()?;
-        let loss_pi = (&objective + &pi.penalty)?;
+        let mut loss_pi = (&objective + &pi.penalty)?;
+        let (mut caps_temporal, mut caps_spatial) = (f64::NAN, f64::NAN);
+        if self.caps.enabled() {
+            let (o, h) = (&b.obs, b.hid.as_ref());
+            let (p, s) = (&pi.params, pi.state.as_ref());
+            let t = caps_terms(
+                &self.caps,
+                &*self.actor,
+                o,
+                h,
+                p,
+                &b.next_obs,
+                s,
+                &mut self.rng,
+            )?;
+            loss_pi = (loss_pi + &t.loss)?;
+            (caps_temporal, caps_spatial) = t.values()?;
+        }
         let loss_alpha = self.temperature.loss(&logp)?;
         let grads = backward_detached(&(&loss_pi + loss_alpha)?, &self.vars)?;
         self.actor_opt.step(&grads)?;
@@ -273,6 +305,8 @@ impl Sac {
             alpha,
             entropy: -scalar(&logp.mean_all()?)?,
             penalty: scalar(&pi.penalty)?,
+            caps_temporal,
+            caps_spatial,
         })
     }
 }
@@ -282,10 +316,16 @@ impl OffPolicyAgent for Sac {
         self.actor.as_ref()
     }
     fn metric_columns(&self) -> Metrics {
-        SacMetrics::UNSET.named()
+        caps::with_columns(&self.caps, SacMetrics::UNSET.named(), f64::NAN, f64::NAN)
     }
     fn update(&mut self, batch: &Batch) -> Result<Metrics> {
-        Ok(Sac::update(self, batch)?.named())
+        let m = Sac::update(self, batch)?;
+        Ok(caps::with_columns(
+            &self.caps,
+            m.named(),
+            m.caps_temporal,
+            m.caps_spatial,
+        ))
     }
     fn tensors(&self) -> candle_core::Result<HashMap<String, Tensor>> {
         let mut out = agent_tensors(&self.vars, &self.actor_opt, &self.critic_opt)?;

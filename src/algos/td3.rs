@@ -23,6 +23,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
 use serde::{Deserialize, Deserializer, Serialize};
 
+use super::caps::{self, CapsConfig, caps_terms};
 use super::metrics::Metrics;
 use super::offpolicy::{
     ActorOptim, OffPolicyAgent, TwinCritic, agent_tensors, backward_detached, normal_tensor,
@@ -150,6 +151,9 @@ pub struct Td3Metrics {
     pub actor_loss: f64,
     /// The actor's penalty (SmODE's λ terms; 0 for most nets).
     pub penalty: f64,
+    /// CAPS' L_T and L_S, unweighted (columns only when CAPS is on).
+    pub caps_temporal: f64,
+    pub caps_spatial: f64,
 }
 
 impl Td3Metrics {
@@ -158,6 +162,8 @@ impl Td3Metrics {
         q_mean: f64::NAN,
         actor_loss: f64::NAN,
         penalty: f64::NAN,
+        caps_temporal: f64::NAN,
+        caps_spatial: f64::NAN,
     };
 
     pub fn named(&self) -> Metrics {
@@ -183,6 +189,8 @@ pub struct Td3 {
     act_dim: usize,
     iteration: u64,
     rng: ChaCha12Rng,
+    /// CAPS' smoothness terms on the actor loss (off by default).
+    caps: CapsConfig,
 }
 
 /// TD3's non-tensor resume state: the update counter (the policy delay's phase) and the
@@ -228,7 +236,14 @@ impl Td3 {
             act_dim,
             iteration: 0,
             rng: ChaCha12Rng::seed_from_u64(noise_seed),
+            caps: CapsConfig::default(),
         })
+    }
+
+    /// The same agent with CAPS' terms on its actor loss.
+    pub fn with_caps(mut self, caps: CapsConfig) -> Self {
+        self.caps = caps;
+        self
     }
 
     pub fn update(&mut self, b: &Batch) -> Result<Td3Metrics> {
@@ -260,7 +275,23 @@ impl Td3 {
             let pi = self.actor.forward(&b.obs, b.hid.as_ref(), true)?;
             let q1 = self.critic.q(&b.obs, &pi.params, true)?.get(0)?;
             let objective = q1.mean_all()?.neg()?;
-            let loss_pi = (&objective + &pi.penalty)?;
+            let mut loss_pi = (&objective + &pi.penalty)?;
+            if self.caps.enabled() {
+                let (o, h) = (&b.obs, b.hid.as_ref());
+                let (p, s) = (&pi.params, pi.state.as_ref());
+                let t = caps_terms(
+                    &self.caps,
+                    &*self.actor,
+                    o,
+                    h,
+                    p,
+                    &b.next_obs,
+                    s,
+                    &mut self.rng,
+                )?;
+                loss_pi = (loss_pi + &t.loss)?;
+                (m.caps_temporal, m.caps_spatial) = t.values()?;
+            }
             self.actor_opt
                 .step(&backward_detached(&loss_pi, &self.vars)?)?;
             soft_update(&self.vars, "critic.", "critic_target.", c.tau)?;
@@ -277,10 +308,16 @@ impl OffPolicyAgent for Td3 {
         self.actor.as_ref()
     }
     fn metric_columns(&self) -> Metrics {
-        Td3Metrics::UNSET.named()
+        caps::with_columns(&self.caps, Td3Metrics::UNSET.named(), f64::NAN, f64::NAN)
     }
     fn update(&mut self, batch: &Batch) -> Result<Metrics> {
-        Ok(Td3::update(self, batch)?.named())
+        let m = Td3::update(self, batch)?;
+        Ok(caps::with_columns(
+            &self.caps,
+            m.named(),
+            m.caps_temporal,
+            m.caps_spatial,
+        ))
     }
     fn tensors(&self) -> candle_core::Result<HashMap<String, Tensor>> {
         let mut out = agent_tensors(&self.vars, &self.actor_opt, &self.critic_opt)?;

@@ -23,12 +23,22 @@ pub struct Step {
 pub trait Env: Send {
     fn name(&self) -> &str;
     fn obs_dim(&self) -> usize;
+    /// Trailing observation entries that are not sensor readings (the agent's own previous
+    /// action, say), to which observation noise is not added.
+    fn clean_obs_tail(&self) -> usize {
+        0
+    }
     fn act_dim(&self) -> usize;
     fn state_dim(&self) -> usize;
     fn max_steps(&self) -> usize;
     fn reset(&mut self, rng: &mut ChaCha12Rng) -> Vec<f64>;
     /// `action` is in [-1, 1]; values outside are clipped by the task.
     fn step(&mut self, action: &[f64]) -> Result<Step>;
+    /// The action the last `step` applied, where it differs from the one given (a filter
+    /// inside the task); None: the given one. Fluctuation is measured on the applied action.
+    fn last_applied_action(&self) -> Option<Vec<f64>> {
+        None
+    }
     fn true_state(&self) -> Vec<f64>;
     /// Everything the next `step` depends on (simulator state, episode clock), so a run
     /// interrupted mid-episode continues exactly where it stopped.
@@ -69,6 +79,10 @@ pub struct ModelStep {
 pub trait Model: Send + Sync {
     fn state_dim(&self) -> usize;
     fn act_dim(&self) -> usize;
+    /// Trailing columns of [`Model::observe`] that are not sensor readings (no noise on them).
+    fn clean_obs_tail(&self) -> usize {
+        0
+    }
     /// State [B, state_dim] and normalised action [B, act_dim] -> next state, reward, done.
     fn step(&self, state: &Tensor, action: &Tensor) -> candle_core::Result<ModelStep>;
     /// Noise-free observation of a batch of states.

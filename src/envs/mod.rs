@@ -4,6 +4,7 @@
 //! [`env`] (the traits), never this module.
 
 pub mod env;
+pub mod filtered;
 pub mod kind;
 pub mod lqr;
 pub mod mujoco;
@@ -31,6 +32,10 @@ pub struct EnvConfig {
     /// ([`vehicle::VehicleConfig`]; unset fields keep their defaults). Other tasks ignore it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub vehicle: Option<vehicle::VehicleConfig>,
+    /// Every task: the action low-pass filter as part of the task the agent trains and is
+    /// evaluated in ([`filtered`]); unset: none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub action_filter: Option<filtered::ActionFilterConfig>,
 }
 
 impl Default for EnvConfig {
@@ -40,6 +45,7 @@ impl Default for EnvConfig {
             init_low: vec![-1.0, -1.0],
             init_high: vec![1.0, 1.0],
             vehicle: None,
+            action_filter: None,
         }
     }
 }
@@ -57,6 +63,9 @@ impl EnvConfig {
 
     /// A setting `env` does not read, as the error line that says so.
     pub fn check_used_by(&self, env: EnvKind) -> std::result::Result<(), String> {
+        if let Some(f) = &self.action_filter {
+            f.validate()?;
+        }
         let d = EnvConfig::default();
         if env != EnvKind::Lqr && (self.init_low != d.init_low || self.init_high != d.init_high) {
             return Err(format!(
@@ -88,11 +97,29 @@ impl EnvConfig {
 }
 
 pub fn make_env(kind: EnvKind, cfg: &EnvConfig) -> Result<Box<dyn Env>> {
-    Ok(match kind {
+    let env: Box<dyn Env> = match kind {
         EnvKind::Lqr => Box::new(lqr::Lqr::new(cfg.lqr()?)),
         EnvKind::Vehicle(path) => Box::new(vehicle::Vehicle::new(cfg.vehicle(path)?)),
         EnvKind::Mujoco(task) => Box::new(mujoco::MjEnv::new(task)?),
-    })
+    };
+    Ok(cfg.wrap_env(env))
+}
+
+impl EnvConfig {
+    /// The task with this section's training-mode action filter around it, if any.
+    fn wrap_env(&self, env: Box<dyn Env>) -> Box<dyn Env> {
+        match self.action_filter {
+            Some(f) => Box::new(filtered::FilteredEnv::new(env, f)),
+            None => env,
+        }
+    }
+
+    fn wrap_model(&self, model: Box<dyn Model>) -> Box<dyn Model> {
+        match self.action_filter {
+            Some(f) => Box::new(filtered::FilteredModel::new(model, f)),
+            None => model,
+        }
+    }
 }
 
 /// `n` environments of a task; MuJoCo tasks share one compiled model (read-only while
@@ -101,7 +128,10 @@ pub fn make_envs(kind: EnvKind, cfg: &EnvConfig, n: usize) -> Result<Vec<Box<dyn
     if let EnvKind::Mujoco(task) = kind {
         let model = mujoco::MjEnv::load_model(task)?;
         return (0..n)
-            .map(|_| Ok(Box::new(mujoco::MjEnv::with_model(task, model.clone())?) as Box<dyn Env>))
+            .map(|_| {
+                let env = Box::new(mujoco::MjEnv::with_model(task, model.clone())?);
+                Ok(cfg.wrap_env(env))
+            })
             .collect();
     }
     (0..n).map(|_| make_env(kind, cfg)).collect()
@@ -109,9 +139,10 @@ pub fn make_envs(kind: EnvKind, cfg: &EnvConfig, n: usize) -> Result<Vec<Box<dyn
 
 /// The task's differentiable model, where it has one ([`EnvKind::has_model`]).
 pub fn make_model(kind: EnvKind, cfg: &EnvConfig) -> Result<Option<Box<dyn Model>>> {
-    Ok(match kind {
+    let model: Option<Box<dyn Model>> = match kind {
         EnvKind::Lqr => Some(Box::new(lqr::LqrModel::new(cfg.lqr()?))),
         EnvKind::Vehicle(path) => Some(Box::new(vehicle::VehicleModel::new(cfg.vehicle(path)?))),
         EnvKind::Mujoco(_) => None,
-    })
+    };
+    Ok(model.map(|m| cfg.wrap_model(m)))
 }

@@ -230,14 +230,20 @@ impl NoisyEnv {
 
     pub fn reset(&mut self, rng: &mut ChaCha12Rng) -> Vec<f64> {
         let mut obs = self.inner.reset(rng);
-        self.spec.add(&mut obs, &mut self.rng);
+        self.add_noise(&mut obs);
         obs
     }
 
     pub fn step(&mut self, action: &[f64]) -> Result<Step> {
         let mut step = self.inner.step(action)?;
-        self.spec.add(&mut step.obs, &mut self.rng);
+        self.add_noise(&mut step.obs);
         Ok(step)
+    }
+
+    /// Noise on the sensor part of `obs` (all of it but the task's clean tail).
+    fn add_noise(&mut self, obs: &mut [f64]) {
+        let n = obs.len().saturating_sub(self.inner.clean_obs_tail());
+        self.spec.add(&mut obs[..n], &mut self.rng);
     }
 }
 
@@ -248,6 +254,12 @@ impl Env for NoisyEnv {
     }
     fn obs_dim(&self) -> usize {
         self.inner.obs_dim()
+    }
+    fn clean_obs_tail(&self) -> usize {
+        self.inner.clean_obs_tail()
+    }
+    fn last_applied_action(&self) -> Option<Vec<f64>> {
+        self.inner.last_applied_action()
     }
     fn act_dim(&self) -> usize {
         self.inner.act_dim()
