@@ -164,6 +164,141 @@ pub fn save_png(path: &std::path::Path, panels: &[Panel], panel_w: u32, h: u32) 
     write_atomic(path, &png_bytes)
 }
 
+/// One marker of a scatter panel: a method's mean with its spread (± std) on both axes.
+pub struct Point {
+    pub label: String,
+    pub x: f64,
+    pub y: f64,
+    pub x_err: f64,
+    pub y_err: f64,
+}
+
+/// A scatter panel: markers with error bars, and a polyline through `front` (drawn first,
+/// under the markers).
+pub struct ScatterPanel {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub points: Vec<Point>,
+    pub front: Vec<(f64, f64)>,
+    pub front_label: String,
+}
+
+/// Draw scatter `panels` in a grid two wide, each `panel_w` × `h`, one colour per distinct
+/// label across all panels (so a method keeps its colour), and write the PNG to `path`.
+pub fn save_scatter_png(
+    path: &std::path::Path,
+    panels: &[ScatterPanel],
+    panel_w: u32,
+    h: u32,
+) -> Result<()> {
+    fonts();
+    let cols = panels.len().clamp(1, 2);
+    let rows = panels.len().max(1).div_ceil(cols);
+    let (w, ht) = (panel_w * cols as u32, h * rows as u32);
+    let mut labels: Vec<&str> = Vec::new();
+    for p in panels.iter().flat_map(|p| &p.points) {
+        if !labels.contains(&p.label.as_str()) {
+            labels.push(&p.label);
+        }
+    }
+    let colour = |l: &str| {
+        let i = labels.iter().position(|x| *x == l).unwrap_or(0);
+        COLOURS[i % COLOURS.len()]
+    };
+    let mut buf = vec![0u8; (w * ht * 3) as usize];
+    let perr = |e: String| Error::config(format!("cannot draw {}: {e}", path.display()));
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, ht)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| perr(e.to_string()))?;
+        let areas = root.split_evenly((rows, cols));
+        for (panel, area) in panels.iter().zip(areas.iter()) {
+            let xs = panel
+                .points
+                .iter()
+                .flat_map(|p| [p.x - p.x_err, p.x + p.x_err]);
+            let ys = panel
+                .points
+                .iter()
+                .flat_map(|p| [p.y - p.y_err, p.y + p.y_err]);
+            let (xr, yr) = (range(xs), range(ys));
+            let mut chart = ChartBuilder::on(area)
+                .caption(&panel.title, ("sans-serif", 20))
+                .margin(12)
+                .x_label_area_size(42)
+                .y_label_area_size(80)
+                .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
+                .map_err(|e| perr(e.to_string()))?;
+            chart
+                .configure_mesh()
+                .x_desc(&panel.x_label)
+                .y_desc(&panel.y_label)
+                .x_labels(6)
+                .x_label_formatter(&|v| tick_label(*v))
+                .y_label_formatter(&|v| tick_label(*v))
+                .label_style(("sans-serif", 14))
+                .axis_desc_style(("sans-serif", 16))
+                .draw()
+                .map_err(|e| perr(e.to_string()))?;
+            if panel.front.len() > 1 {
+                let grey = RGBColor(60, 60, 60);
+                chart
+                    .draw_series(LineSeries::new(panel.front.clone(), grey.stroke_width(2)))
+                    .map_err(|e| perr(e.to_string()))?
+                    .label(panel.front_label.clone())
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 18, y)], grey.stroke_width(2))
+                    });
+            }
+            for p in &panel.points {
+                let c = colour(&p.label);
+                let bars = [
+                    vec![(p.x - p.x_err, p.y), (p.x + p.x_err, p.y)],
+                    vec![(p.x, p.y - p.y_err), (p.x, p.y + p.y_err)],
+                ];
+                chart
+                    .draw_series(
+                        bars.into_iter()
+                            .map(|b| PathElement::new(b, c.stroke_width(1))),
+                    )
+                    .map_err(|e| perr(e.to_string()))?;
+                chart
+                    .draw_series(std::iter::once(Circle::new((p.x, p.y), 6, c.filled())))
+                    .map_err(|e| perr(e.to_string()))?
+                    .label(p.label.clone())
+                    .legend(move |(x, y)| Circle::new((x + 9, y), 5, c.filled()));
+            }
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 13))
+                .position(SeriesLabelPosition::LowerRight)
+                .draw()
+                .map_err(|e| perr(e.to_string()))?;
+        }
+        root.present().map_err(|e| perr(e.to_string()))?;
+    }
+    let png_bytes = encode_png(&buf, w, ht).map_err(|e| perr(e.to_string()))?;
+    write_atomic(path, &png_bytes)
+}
+
+/// Indices of the points no other point beats on both axes (lower x and higher y, one of them
+/// strictly): the Pareto front of minimising x while maximising y, ordered by x.
+pub fn pareto_front(points: &[(f64, f64)]) -> Vec<usize> {
+    let beats = |q: (f64, f64), p: (f64, f64)| q.0 <= p.0 && q.1 >= p.1 && (q.0 < p.0 || q.1 > p.1);
+    let mut front: Vec<usize> = (0..points.len())
+        .filter(|&i| points[i].0.is_finite() && points[i].1.is_finite())
+        .filter(|&i| {
+            !points
+                .iter()
+                .any(|&q| q.0.is_finite() && q.1.is_finite() && beats(q, points[i]))
+        })
+        .collect();
+    front.sort_by(|&a, &b| points[a].0.total_cmp(&points[b].0));
+    front
+}
+
 /// An 8-bit RGB buffer of `w` × `h` pixels as PNG bytes.
 fn encode_png(buf: &[u8], w: u32, h: u32) -> std::result::Result<Vec<u8>, png::EncodingError> {
     let mut out = Vec::new();
@@ -176,7 +311,22 @@ fn encode_png(buf: &[u8], w: u32, h: u32) -> std::result::Result<Vec<u8>, png::E
 
 #[cfg(test)]
 mod tests {
-    use super::tick_label;
+    use super::{pareto_front, tick_label};
+
+    #[test]
+    fn pareto_front_keeps_the_undominated_points() {
+        // (fluctuation, TAR): b beats d (smoother and better), a and c trade one for the other.
+        let pts = [
+            (0.10, -2.0),
+            (0.05, -3.0),
+            (0.20, -1.0),
+            (0.12, -3.5),
+            (f64::NAN, 0.0),
+        ];
+        assert_eq!(pareto_front(&pts), vec![1, 0, 2]);
+        // A tie on both axes keeps both.
+        assert_eq!(pareto_front(&[(0.1, -1.0), (0.1, -1.0)]), vec![0, 1]);
+    }
 
     #[test]
     fn tick_labels_are_short() {

@@ -44,7 +44,8 @@ pub struct Scenario {
     pub sac: SacConfig,
     pub td3: Td3Config,
     /// CAPS' temporal and spatial smoothness terms on the actor loss, for every algorithm
-    /// (off by default).
+    /// (off by default; written to config.yaml only when set).
+    #[serde(skip_serializing_if = "CapsConfig::is_default")]
     pub caps: CapsConfig,
     pub eval: EvalConfig,
     /// A named set of settings applied under the file and the overrides (`preset: literal`: the

@@ -29,6 +29,9 @@ pub enum What {
     Table3,
     /// Paper App. E, Table 7: the four networks with TD3 on Walker2d and Ant.
     Td3,
+    /// Issue #21: every way to smooth a policy on one task under one protocol: the MLP plain,
+    /// with CAPS and with a training-mode action filter, LipsNet and SmODE.
+    Smoothing,
 }
 
 impl Kind for What {
@@ -37,6 +40,7 @@ impl Kind for What {
     fn all() -> &'static [What] {
         match What::Nets {
             What::Regularisers | What::SpectralNorm | What::Nets | What::Table3 | What::Td3 => {}
+            What::Smoothing => {}
         }
         &[
             What::Regularisers,
@@ -44,6 +48,7 @@ impl Kind for What {
             What::Nets,
             What::Table3,
             What::Td3,
+            What::Smoothing,
         ]
     }
 
@@ -55,13 +60,14 @@ impl Kind for What {
             What::Nets => "nets",
             What::Table3 => "table3",
             What::Td3 => "td3",
+            What::Smoothing => "smoothing",
         }
     }
 
     fn aliases(self) -> &'static [&'static str] {
         match self {
             What::Regularisers => &["regularizers"],
-            What::SpectralNorm | What::Nets | What::Table3 | What::Td3 => &[],
+            What::SpectralNorm | What::Nets | What::Table3 | What::Td3 | What::Smoothing => &[],
         }
     }
 }
@@ -93,6 +99,13 @@ impl What {
             (EnvKind::Vehicle(RefPath::DoubleLaneChange), What::Nets) => {
                 file!("table1-vehicle.yaml")
             }
+            // Issue #21: the smoothing methods side by side; LQR and the vehicle have their own
+            // grids (levels, budgets), the MuJoCo tasks share one that takes `--env`.
+            (EnvKind::Vehicle(RefPath::DoubleLaneChange), What::Smoothing) => {
+                file!("smoothing-vehicle.yaml")
+            }
+            (EnvKind::Lqr, What::Smoothing) => file!("smoothing-lqr.yaml"),
+            (EnvKind::Mujoco(_), What::Smoothing) => file!("smoothing-mujoco.yaml"),
             // Grids over several tasks: the same file whatever `--env`.
             (_, What::Table3) => file!("table3-mujoco.yaml"),
             (_, What::Td3) => file!("table7-td3.yaml"),
@@ -105,7 +118,7 @@ impl What {
     pub fn spans_tasks(self) -> bool {
         match self {
             What::Table3 | What::Td3 => true,
-            What::Regularisers | What::SpectralNorm | What::Nets => false,
+            What::Regularisers | What::SpectralNorm | What::Nets | What::Smoothing => false,
         }
     }
 
@@ -151,6 +164,7 @@ impl What {
             ),
             // Paper Table 7: TD3 on Walker2d and Ant, the four networks.
             What::Td3 => tasks_x_nets(&[Task::Walker2d, Task::Ant], &[("algo", "td3")]),
+            What::Smoothing => smoothing_arms(),
         }
     }
 
@@ -176,6 +190,45 @@ impl What {
 
 /// The paper's four networks, in its tables' order.
 const PAPER_NETS: [NetKind; 4] = [NetKind::Mlp, NetKind::Smode, NetKind::LipsNet, NetKind::Ltc];
+
+/// The smoothing grid's arms (docs/algorithms.md, "Smoothing methods"): each method with the
+/// task's algorithm and protocol, a sweep of its strength where it has one. CAPS' weights and
+/// σ are assumed (the paper tunes them per task; its values were not reachable here), a decade
+/// apart so the frontier shows the trade-off; the filter's β give time constants of 1.4 and 4.5
+/// steps (−1/ln β), with the previous filtered action in the observation.
+fn smoothing_arms() -> Vec<Arm> {
+    let arm = |name: &str, sets: &[(&'static str, &str)]| Arm {
+        name: name.to_string(),
+        sets: sets.iter().map(|(k, v)| (*k, v.to_string())).collect(),
+    };
+    let caps = |name: &str, l: &'static str| {
+        arm(
+            name,
+            &[
+                ("net", "mlp"),
+                ("caps.lambda_t", l),
+                ("caps.lambda_s", l),
+                ("caps.sigma", "0.05"),
+            ],
+        )
+    };
+    let filter = |name: &str, beta: &str| {
+        let v = format!("{{beta: {beta}, in_obs: true}}");
+        Arm {
+            name: name.to_string(),
+            sets: vec![("net", "mlp".into()), ("env_config.action_filter", v)],
+        }
+    };
+    vec![
+        arm("mlp", &[("net", "mlp")]),
+        caps("mlp-caps0.1", "0.1"),
+        caps("mlp-caps1", "1"),
+        filter("mlp-afilter0.5", "0.5"),
+        filter("mlp-afilter0.8", "0.8"),
+        arm("lipsnet", &[("net", "lipsnet")]),
+        arm("smode", &[("net", "smode")]),
+    ]
+}
 
 /// One arm per (task, net), named `<task>-<net>`, each with `extra` overrides.
 fn tasks_x_nets(tasks: &[Task], extra: &[(&'static str, &str)]) -> Vec<Arm> {

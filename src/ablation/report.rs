@@ -1,4 +1,5 @@
-//! A grid's results as a CSV, a markdown summary and a figure.
+//! A grid's results as a CSV, a markdown summary, a figure against noise, and the
+//! return–smoothness frontier.
 
 use std::path::Path;
 
@@ -7,7 +8,7 @@ use super::run::{MPC, RunResult};
 use crate::Result;
 use crate::envs::NoiseKind;
 use crate::metrics::mean_std;
-use crate::plot::{Panel, Series, save_png};
+use crate::plot::{Panel, Point, ScatterPanel, Series, pareto_front, save_png, save_scatter_png};
 use crate::rundir::write_atomic;
 
 /// Mean ± std per (variant, level), in grid order.
@@ -176,6 +177,86 @@ pub fn figure(
     )
 }
 
+/// The variants on the return–smoothness Pareto front at each level (lowest mean fluctuation,
+/// highest mean TAR: no other variant is at least as good on both and better on one), in the
+/// grid's level order, each front ordered from smoothest to roughest.
+pub fn fronts(cells: &[Cell]) -> Vec<(f64, Vec<&Cell>)> {
+    let mut levels: Vec<f64> = Vec::new();
+    for c in cells {
+        if !levels.contains(&c.level) {
+            levels.push(c.level);
+        }
+    }
+    levels
+        .into_iter()
+        .map(|l| {
+            let at: Vec<&Cell> = cells.iter().filter(|c| c.level == l).collect();
+            let pts: Vec<(f64, f64)> = at.iter().map(|c| (c.fluctuation.0, c.tar.0)).collect();
+            (l, pareto_front(&pts).into_iter().map(|i| at[i]).collect())
+        })
+        .collect()
+}
+
+/// `summary.md`'s front lines: the variants on the front at each level.
+pub fn fronts_md(cells: &[Cell]) -> String {
+    let mut s = String::from(
+        "
+Return–smoothness Pareto front (no other variant has both a lower mean fluctuation and a higher mean TAR), smoothest first:
+",
+    );
+    for (level, front) in fronts(cells) {
+        let names: Vec<&str> = front.iter().map(|c| c.variant.as_str()).collect();
+        s.push_str(&format!(
+            "- noise {level}: {}
+",
+            names.join(", ")
+        ));
+    }
+    s
+}
+
+/// `frontier.png`: one panel per noise level, fluctuation against TAR, one marker per variant
+/// with its spread over seeds (± std on both axes), the Pareto front drawn through the
+/// learned policies; MPC, when given, is one more marker (it sees the true state, so it is not
+/// on the front).
+pub fn frontier(
+    path: &Path,
+    cells: &[Cell],
+    mpc: Option<&Cell>,
+    env: &str,
+    kind: NoiseKind,
+) -> Result<()> {
+    let point = |label: String, c: &Cell| Point {
+        label,
+        x: c.fluctuation.0,
+        y: c.tar.0,
+        x_err: c.fluctuation.1,
+        y_err: c.tar.1,
+    };
+    let panels: Vec<ScatterPanel> = fronts(cells)
+        .into_iter()
+        .map(|(level, front)| {
+            let mut points: Vec<Point> = cells
+                .iter()
+                .filter(|c| c.level == level)
+                .map(|c| point(c.variant.clone(), c))
+                .collect();
+            if let Some(m) = mpc {
+                points.push(point(format!("{MPC} (noise-free)"), m));
+            }
+            ScatterPanel {
+                title: format!("{env}, {} noise {level}", kind.as_str()),
+                x_label: "action fluctuation ratio (lower is smoother)".into(),
+                y_label: "total average return".into(),
+                points,
+                front: front.iter().map(|c| (c.fluctuation.0, c.tar.0)).collect(),
+                front_label: "Pareto front".into(),
+            }
+        })
+        .collect();
+    save_scatter_png(path, &panels, 640, 480)
+}
+
 /// Everything a grid writes into `out` from its finished runs: `ablation.csv`, `summary.md`
 /// (returned; `note` appended, e.g. the cells a partial grid is missing) and `ablation.png`.
 pub fn write_outputs(
@@ -187,7 +268,12 @@ pub fn write_outputs(
 ) -> Result<String> {
     let cells = summarise(results);
     write_atomic(&out.join("ablation.csv"), results_csv(results).as_bytes())?;
-    let summary = report_md(&cells, cfg.noise_kind, mpc) + note;
+    let mut summary = report_md(&cells, cfg.noise_kind, mpc);
+    let several = cells.iter().any(|c| c.variant != cells[0].variant);
+    if several {
+        summary.push_str(&fronts_md(&cells));
+    }
+    summary.push_str(note);
     write_atomic(&out.join("summary.md"), summary.as_bytes())?;
     // A grid over several tasks is titled by its ablation, the others by their task.
     let what = cfg.what.filter(|w| w.spans_tasks());
@@ -199,6 +285,15 @@ pub fn write_outputs(
         &title,
         cfg.noise_kind,
     )?;
+    if several {
+        frontier(
+            &out.join("frontier.png"),
+            &cells,
+            mpc,
+            &title,
+            cfg.noise_kind,
+        )?;
+    }
     Ok(summary)
 }
 

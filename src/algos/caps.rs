@@ -48,6 +48,10 @@ impl Default for CapsConfig {
 }
 
 impl CapsConfig {
+    pub fn is_default(&self) -> bool {
+        *self == CapsConfig::default()
+    }
+
     pub fn enabled(&self) -> bool {
         self.lambda_t > 0.0 || self.lambda_s > 0.0
     }
