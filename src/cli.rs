@@ -67,12 +67,15 @@ pub struct PlotArgs {
 
 #[derive(Args, Debug)]
 pub struct AblateArgs {
-    /// Task of the grid: lqr (regularisers, spectral-norm), vehicle-dlc (nets, paper Table 1),
-    /// walker2d or humanoid (spectral-norm); default: the grid file's env, else lqr.
+    /// Task of the grid: lqr (regularisers, spectral-norm, smoothing), vehicle-dlc (nets, paper
+    /// Table 1; smoothing), walker2d or humanoid (spectral-norm), any MuJoCo task (smoothing);
+    /// default: the grid file's env, else lqr.
     #[arg(long, value_parser = KindParser::<EnvKind>::new())]
     pub env: Option<EnvKind>,
-    /// regularisers (paper Fig. 3), spectral-norm (paper Table 4) or nets (paper Table 1: MLP,
-    /// SmODE, LipsNet, LTC); default: the grid file's what, else regularisers.
+    /// regularisers (paper Fig. 3), spectral-norm (paper Table 4), nets (paper Table 1: MLP,
+    /// SmODE, LipsNet, LTC), table3, td3, or smoothing (MLP, MLP + CAPS, MLP + action filter,
+    /// LipsNet, SmODE, with the return–smoothness front); default: the grid file's what, else
+    /// regularisers.
     #[arg(long, value_parser = KindParser::<What>::new())]
     pub what: Option<What>,
     /// Grid file (default: the built-in grid of --env and --what, e.g.

@@ -213,74 +213,87 @@ pub fn save_scatter_png(
         root.fill(&WHITE).map_err(|e| perr(e.to_string()))?;
         let areas = root.split_evenly((rows, cols));
         for (panel, area) in panels.iter().zip(areas.iter()) {
-            let xs = panel
-                .points
-                .iter()
-                .flat_map(|p| [p.x - p.x_err, p.x + p.x_err]);
-            let ys = panel
-                .points
-                .iter()
-                .flat_map(|p| [p.y - p.y_err, p.y + p.y_err]);
-            let (xr, yr) = (range(xs), range(ys));
-            let mut chart = ChartBuilder::on(area)
-                .caption(&panel.title, ("sans-serif", 20))
-                .margin(12)
-                .x_label_area_size(42)
-                .y_label_area_size(80)
-                .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
-                .map_err(|e| perr(e.to_string()))?;
-            chart
-                .configure_mesh()
-                .x_desc(&panel.x_label)
-                .y_desc(&panel.y_label)
-                .x_labels(6)
-                .x_label_formatter(&|v| tick_label(*v))
-                .y_label_formatter(&|v| tick_label(*v))
-                .label_style(("sans-serif", 14))
-                .axis_desc_style(("sans-serif", 16))
-                .draw()
-                .map_err(|e| perr(e.to_string()))?;
-            if panel.front.len() > 1 {
-                let grey = RGBColor(60, 60, 60);
-                chart
-                    .draw_series(LineSeries::new(panel.front.clone(), grey.stroke_width(2)))
-                    .map_err(|e| perr(e.to_string()))?
-                    .label(panel.front_label.clone())
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 18, y)], grey.stroke_width(2))
-                    });
-            }
-            for p in &panel.points {
-                let c = colour(&p.label);
-                let bars = [
-                    vec![(p.x - p.x_err, p.y), (p.x + p.x_err, p.y)],
-                    vec![(p.x, p.y - p.y_err), (p.x, p.y + p.y_err)],
-                ];
-                chart
-                    .draw_series(
-                        bars.into_iter()
-                            .map(|b| PathElement::new(b, c.stroke_width(1))),
-                    )
-                    .map_err(|e| perr(e.to_string()))?;
-                chart
-                    .draw_series(std::iter::once(Circle::new((p.x, p.y), 6, c.filled())))
-                    .map_err(|e| perr(e.to_string()))?
-                    .label(p.label.clone())
-                    .legend(move |(x, y)| Circle::new((x + 9, y), 5, c.filled()));
-            }
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .label_font(("sans-serif", 13))
-                .position(SeriesLabelPosition::LowerRight)
-                .draw()
-                .map_err(|e| perr(e.to_string()))?;
+            draw_scatter_panel(panel, area, &colour).map_err(perr)?;
         }
         root.present().map_err(|e| perr(e.to_string()))?;
     }
     let png_bytes = encode_png(&buf, w, ht).map_err(|e| perr(e.to_string()))?;
     write_atomic(path, &png_bytes)
+}
+
+type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+
+/// One scatter panel into `area`, each point in its label's colour.
+fn draw_scatter_panel(
+    panel: &ScatterPanel,
+    area: &Area,
+    colour: &dyn Fn(&str) -> RGBColor,
+) -> std::result::Result<(), String> {
+    let perr = |e: String| e;
+    let xs = panel
+        .points
+        .iter()
+        .flat_map(|p| [p.x - p.x_err, p.x + p.x_err]);
+    let ys = panel
+        .points
+        .iter()
+        .flat_map(|p| [p.y - p.y_err, p.y + p.y_err]);
+    let (xr, yr) = (range(xs), range(ys));
+    let mut chart = ChartBuilder::on(area)
+        .caption(&panel.title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(42)
+        .y_label_area_size(80)
+        .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
+        .map_err(|e| perr(e.to_string()))?;
+    chart
+        .configure_mesh()
+        .x_desc(&panel.x_label)
+        .y_desc(&panel.y_label)
+        .x_labels(6)
+        .x_label_formatter(&|v| tick_label(*v))
+        .y_label_formatter(&|v| tick_label(*v))
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 16))
+        .draw()
+        .map_err(|e| perr(e.to_string()))?;
+    if panel.front.len() > 1 {
+        let grey = RGBColor(60, 60, 60);
+        chart
+            .draw_series(LineSeries::new(panel.front.clone(), grey.stroke_width(2)))
+            .map_err(|e| perr(e.to_string()))?
+            .label(panel.front_label.clone())
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], grey.stroke_width(2))
+            });
+    }
+    for p in &panel.points {
+        let c = colour(&p.label);
+        let bars = [
+            vec![(p.x - p.x_err, p.y), (p.x + p.x_err, p.y)],
+            vec![(p.x, p.y - p.y_err), (p.x, p.y + p.y_err)],
+        ];
+        chart
+            .draw_series(
+                bars.into_iter()
+                    .map(|b| PathElement::new(b, c.stroke_width(1))),
+            )
+            .map_err(|e| perr(e.to_string()))?;
+        chart
+            .draw_series(std::iter::once(Circle::new((p.x, p.y), 6, c.filled())))
+            .map_err(|e| perr(e.to_string()))?
+            .label(p.label.clone())
+            .legend(move |(x, y)| Circle::new((x + 9, y), 5, c.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 13))
+        .position(SeriesLabelPosition::LowerRight)
+        .draw()
+        .map_err(|e| perr(e.to_string()))?;
+    Ok(())
 }
 
 /// Indices of the points no other point beats on both axes (lower x and higher y, one of them

@@ -141,6 +141,26 @@ pub fn caps_terms(
     })
 }
 
+/// `loss` plus CAPS' terms when CAPS is on ([`caps_terms`]), with (L_T, L_S) for the metrics
+/// (NaN when off): the one call each algorithm makes in its actor step.
+#[allow(clippy::too_many_arguments)]
+pub fn add_caps(
+    cfg: &CapsConfig,
+    loss: Tensor,
+    actor: &dyn Actor,
+    obs: &Tensor,
+    hid: Option<&Tensor>,
+    out: (&Tensor, Option<&Tensor>),
+    next_obs: &Tensor,
+    rng: &mut ChaCha12Rng,
+) -> candle_core::Result<(Tensor, (f64, f64))> {
+    if !cfg.enabled() {
+        return Ok((loss, (f64::NAN, f64::NAN)));
+    }
+    let t = caps_terms(cfg, actor, obs, hid, out.0, next_obs, out.1, rng)?;
+    Ok(((loss + &t.loss)?, t.values()?))
+}
+
 /// An algorithm's metric columns with CAPS' two terms at the end when CAPS is on (runs without
 /// it keep their progress.csv columns); NaN where this update did not compute them.
 pub fn with_columns(cfg: &CapsConfig, m: Metrics, temporal: f64, spatial: f64) -> Metrics {

@@ -39,7 +39,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
 use serde::{Deserialize, Deserializer, Serialize};
 
-use super::caps::{self, CapsConfig, caps_terms};
+use super::caps::{self, CapsConfig};
 use super::metrics::Metrics;
 use super::offpolicy::{
     ActorOptim, OffPolicyAgent, TwinCritic, agent_tensors, backward_detached, normal_tensor,
@@ -463,23 +463,18 @@ impl Dsac {
             let q_new = mean_and_std(&self.critic.forward(&b.obs, &a_new, true)?)?.0;
             let q_min = q_new.min(0)?;
             let objective = ((&logp * alpha)? - q_min)?.mean_all()?;
-            let mut loss_pi = (&objective + &pi.penalty)?;
-            if self.caps.enabled() {
-                let (o, h) = (&b.obs, b.hid.as_ref());
-                let (p, s) = (&pi.params, pi.state.as_ref());
-                let t = caps_terms(
-                    &self.caps,
-                    &*self.actor,
-                    o,
-                    h,
-                    p,
-                    &b.next_obs,
-                    s,
-                    &mut self.rng,
-                )?;
-                loss_pi = (loss_pi + &t.loss)?;
-                (m.caps_temporal, m.caps_spatial) = t.values()?;
-            }
+            let (p, s) = (&pi.params, pi.state.as_ref());
+            let (loss_pi, terms) = caps::add_caps(
+                &self.caps,
+                (&objective + &pi.penalty)?,
+                &*self.actor,
+                &b.obs,
+                b.hid.as_ref(),
+                (p, s),
+                &b.next_obs,
+                &mut self.rng,
+            )?;
+            (m.caps_temporal, m.caps_spatial) = terms;
             let loss_alpha = self.temperature.loss(&logp)?;
             m.actor_loss = scalar(&objective)?;
             m.entropy = -scalar(&logp.mean_all()?)?;

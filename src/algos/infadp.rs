@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
 
-use super::caps::{self, CapsConfig, caps_terms};
+use super::caps::{self, CapsConfig};
 use super::metrics::Metrics;
 use super::offpolicy::{ActorOptim, OffPolicyAgent, agent_tensors, restore_agent_tensors};
 use super::replay::Batch;
@@ -452,30 +452,24 @@ impl Infadp {
         } else {
             let r = self.rollout(&batch.state, &batch.obs)?;
             let objective = r.g.mean_all()?.neg()?;
-            let mut loss = (&objective + (&r.penalty * self.penalty_scale)?)?;
             let mut m = InfadpMetrics {
                 actor_loss: scalar(&objective)?,
                 penalty: scalar(&r.penalty)?,
                 ..InfadpMetrics::UNSET
             };
-            if self.caps.enabled() {
-                // s_t is the replayed o_0 and s_{t+1} the replayed next observation, as in the
-                // model-free algorithms; the actor state is the rollout's at o_0.
-                let (o, h) = (&batch.obs, r.start_state.as_ref());
-                let (p, s) = (&r.first_params, r.first_state.as_ref());
-                let t = caps_terms(
-                    &self.caps,
-                    &*self.actor,
-                    o,
-                    h,
-                    p,
-                    &batch.next_obs,
-                    s,
-                    &mut self.rng,
-                )?;
-                loss = (loss + &t.loss)?;
-                (m.caps_temporal, m.caps_spatial) = t.values()?;
-            }
+            // CAPS' s_t is the replayed o_0 and s_{t+1} the replayed next observation, as in
+            // the model-free algorithms; the actor state is the rollout's at o_0.
+            let (loss, c) = caps::add_caps(
+                &self.caps,
+                (&objective + (&r.penalty * self.penalty_scale)?)?,
+                &*self.actor,
+                &batch.obs,
+                r.start_state.as_ref(),
+                (&r.first_params, r.first_state.as_ref()),
+                &batch.next_obs,
+                &mut self.rng,
+            )?;
+            (m.caps_temporal, m.caps_spatial) = c;
             let grads = loss.backward()?;
             self.actor_opt.step(&grads)?;
             Ok(m)
@@ -556,184 +550,4 @@ impl InfadpConfig {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::envs::lqr::{LqrConfig, LqrModel};
-    use candle_core::Device;
-
-    fn agent(lambda: f64, warmup: f64) -> Infadp {
-        let cfg = InfadpConfig {
-            penalty_warmup: warmup,
-            ..InfadpConfig::default()
-        };
-        let mut nets = NetsConfig::default();
-        nets.smode.lambda1 = lambda;
-        nets.smode.lambda2 = lambda;
-        let model = Box::new(LqrModel::new(LqrConfig::default()));
-        Infadp::new(
-            &cfg,
-            crate::nets::NetKind::Smode,
-            &nets,
-            2,
-            1,
-            model,
-            &NoiseSpec::default(),
-            7,
-            8,
-        )
-        .expect("agent")
-    }
-
-    fn lqr_agent(cfg: &InfadpConfig, net: NetKind, nets: &NetsConfig, noise: &NoiseSpec) -> Infadp {
-        let model = Box::new(LqrModel::new(LqrConfig::default()));
-        Infadp::new(cfg, net, nets, 2, 1, model, noise, 7, 8).expect("agent")
-    }
-
-    fn actor_vars(a: &Infadp, prefix: &str) -> Vec<f32> {
-        let mut v = vars_with_prefix(&a.vars, prefix);
-        v.sort_by(|x, y| x.0.cmp(&y.0));
-        v.iter()
-            .flat_map(|(_, t)| t.flatten_all().unwrap().to_vec1::<f32>().unwrap())
-            .collect()
-    }
-
-    /// LipsNet's K network learns at nets.lipsnet.k_lr under INFADP too (GOPS
-    /// `lips_learning_rate`), not at the actor's rate: Adam's first step moves every parameter
-    /// by about its group's learning rate, so the K network may move by ~k_lr only.
-    #[test]
-    fn lipsnet_k_network_gets_its_own_learning_rate() {
-        let mut nets = NetsConfig::default();
-        nets.lipsnet.k_lr = 1e-7;
-        let mut a = lqr_agent(
-            &InfadpConfig::default(),
-            crate::nets::NetKind::LipsNet,
-            &nets,
-            &NoiseSpec::default(),
-        );
-        let rates = a.actor_opt.learning_rates();
-        assert!(rates.contains(&("opt.actor_k.", 1e-7)), "{rates:?}");
-        let (k0, main0) = (
-            actor_vars(&a, "actor.k_net."),
-            actor_vars(&a, "actor.f_net."),
-        );
-        a.update(&batch()).unwrap();
-        a.update(&batch()).unwrap();
-        let (k1, main1) = (
-            actor_vars(&a, "actor.k_net."),
-            actor_vars(&a, "actor.f_net."),
-        );
-        let max_step = |x: &[f32], y: &[f32]| {
-            x.iter()
-                .zip(y)
-                .map(|(p, q)| (p - q).abs())
-                .fold(0f32, f32::max)
-        };
-        assert!(!k0.is_empty() && !main0.is_empty());
-        let dk = max_step(&k0, &k1);
-        assert!(
-            dk > 0.0 && dk < 1e-6,
-            "K network moved by {dk}, expected ~1e-7"
-        );
-        let dm = max_step(&main0, &main1);
-        assert!(
-            dm > 1e-4,
-            "the controller moved by only {dm} at actor_lr 1e-3"
-        );
-    }
-
-    /// With rollout noise the model rollout's predicted observations carry the run's noise, and
-    /// the noise generator advances; without it (or at level 0) the rollout is noise-free.
-    #[test]
-    fn rollout_noise_perturbs_predicted_observations_only_when_on() {
-        let noise = NoiseSpec {
-            level: 0.3,
-            ..NoiseSpec::default()
-        };
-        let on = InfadpConfig {
-            rollout_noise: true,
-            ..InfadpConfig::default()
-        };
-        let nets = NetsConfig::default();
-        let b = batch();
-        let g = |cfg: &InfadpConfig, noise: &NoiseSpec| {
-            let mut a = lqr_agent(cfg, crate::nets::NetKind::Mlp, &nets, noise);
-            let g1 = a.rollout(&b.state, &b.obs).unwrap().g;
-            let g2 = a.rollout(&b.state, &b.obs).unwrap().g;
-            (g1.to_vec1::<f32>().unwrap(), g2.to_vec1::<f32>().unwrap())
-        };
-        let off = InfadpConfig {
-            rollout_noise: false,
-            ..InfadpConfig::default()
-        };
-        let (off1, off2) = g(&off, &noise);
-        assert_eq!(
-            off1, off2,
-            "without rollout noise the rollout is deterministic"
-        );
-        let (on1, on2) = g(&on, &noise);
-        assert_ne!(on1, off1, "rollout noise changed nothing");
-        assert_ne!(on1, on2, "the noise generator did not advance");
-        let (z1, _) = g(&on, &NoiseSpec::default());
-        assert_eq!(z1, off1, "noise level 0 must leave the rollout unchanged");
-    }
-
-    fn batch() -> Batch {
-        let s = Tensor::new(&[[0.5f32, -0.2], [-1.0, 0.3], [0.1, 0.8]], &Device::Cpu).unwrap();
-        Batch {
-            obs: s.clone(),
-            state: s.clone(),
-            act: Tensor::zeros((3, 1), DType::F32, &Device::Cpu).unwrap(),
-            rew: Tensor::zeros(3, DType::F32, &Device::Cpu).unwrap(),
-            next_obs: s,
-            done: Tensor::zeros(3, DType::F32, &Device::Cpu).unwrap(),
-            hid: None,
-            next_hid: None,
-        }
-    }
-
-    /// Critic step then actor step; the actor's weights afterwards, flattened.
-    fn actor_after_one_iteration(a: &mut Infadp, progress: f64) -> Vec<f32> {
-        a.set_progress(progress);
-        a.update(&batch()).unwrap();
-        a.update(&batch()).unwrap();
-        let mut names: Vec<_> = vars_with_prefix(&a.vars, "actor.");
-        names.sort_by(|x, y| x.0.cmp(&y.0));
-        names
-            .iter()
-            .flat_map(|(_, v)| v.flatten_all().unwrap().to_vec1::<f32>().unwrap())
-            .collect()
-    }
-
-    #[test]
-    fn penalty_warmup_ramps_linearly_then_holds() {
-        let c = InfadpConfig {
-            penalty_warmup: 0.25,
-            ..InfadpConfig::default()
-        };
-        assert_eq!(c.penalty_scale(0.0), 0.0);
-        assert!((c.penalty_scale(0.125) - 0.5).abs() < 1e-12);
-        assert_eq!(c.penalty_scale(0.25), 1.0);
-        assert_eq!(c.penalty_scale(0.9), 1.0);
-        assert_eq!(InfadpConfig::default().penalty_scale(0.0), 1.0);
-    }
-
-    #[test]
-    fn at_the_start_of_the_warmup_the_penalty_does_not_move_the_actor() {
-        let plain = actor_after_one_iteration(&mut agent(0.0, 0.0), 0.0);
-        let ramped = actor_after_one_iteration(&mut agent(10.0, 0.5), 0.0);
-        let full = actor_after_one_iteration(&mut agent(10.0, 0.0), 0.0);
-        assert_eq!(
-            plain, ramped,
-            "a zero-weight penalty changed the actor step"
-        );
-        assert_ne!(
-            plain, full,
-            "λ = 10 without warm-up should change the actor step"
-        );
-        let later = actor_after_one_iteration(&mut agent(10.0, 0.5), 0.6);
-        assert_eq!(
-            full, later,
-            "past the warm-up the penalty has its full weight"
-        );
-    }
-}
+mod tests;

@@ -20,7 +20,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
 use serde::{Deserialize, Deserializer, Serialize};
 
-use super::caps::{self, CapsConfig, caps_terms};
+use super::caps::{self, CapsConfig};
 use super::metrics::Metrics;
 use super::offpolicy::{
     ActorOptim, OffPolicyAgent, TwinCritic, agent_tensors, backward_detached, normal_tensor,
@@ -275,24 +275,16 @@ impl Sac {
         let (a_new, logp) = tanh_gauss(&pi.params, &eps)?;
         let q_min = self.critic.q(&b.obs, &a_new, true)?.min(0)?;
         let objective = ((&logp * alpha)? - q_min)?.mean_all()?;
-        let mut loss_pi = (&objective + &pi.penalty)?;
-        let (mut caps_temporal, mut caps_spatial) = (f64::NAN, f64::NAN);
-        if self.caps.enabled() {
-            let (o, h) = (&b.obs, b.hid.as_ref());
-            let (p, s) = (&pi.params, pi.state.as_ref());
-            let t = caps_terms(
-                &self.caps,
-                &*self.actor,
-                o,
-                h,
-                p,
-                &b.next_obs,
-                s,
-                &mut self.rng,
-            )?;
-            loss_pi = (loss_pi + &t.loss)?;
-            (caps_temporal, caps_spatial) = t.values()?;
-        }
+        let (loss_pi, (caps_temporal, caps_spatial)) = caps::add_caps(
+            &self.caps,
+            (&objective + &pi.penalty)?,
+            &*self.actor,
+            &b.obs,
+            b.hid.as_ref(),
+            (&pi.params, pi.state.as_ref()),
+            &b.next_obs,
+            &mut self.rng,
+        )?;
         let loss_alpha = self.temperature.loss(&logp)?;
         let grads = backward_detached(&(&loss_pi + loss_alpha)?, &self.vars)?;
         self.actor_opt.step(&grads)?;

@@ -23,7 +23,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
 use serde::{Deserialize, Deserializer, Serialize};
 
-use super::caps::{self, CapsConfig, caps_terms};
+use super::caps::{self, CapsConfig};
 use super::metrics::Metrics;
 use super::offpolicy::{
     ActorOptim, OffPolicyAgent, TwinCritic, agent_tensors, backward_detached, normal_tensor,
@@ -275,23 +275,18 @@ impl Td3 {
             let pi = self.actor.forward(&b.obs, b.hid.as_ref(), true)?;
             let q1 = self.critic.q(&b.obs, &pi.params, true)?.get(0)?;
             let objective = q1.mean_all()?.neg()?;
-            let mut loss_pi = (&objective + &pi.penalty)?;
-            if self.caps.enabled() {
-                let (o, h) = (&b.obs, b.hid.as_ref());
-                let (p, s) = (&pi.params, pi.state.as_ref());
-                let t = caps_terms(
-                    &self.caps,
-                    &*self.actor,
-                    o,
-                    h,
-                    p,
-                    &b.next_obs,
-                    s,
-                    &mut self.rng,
-                )?;
-                loss_pi = (loss_pi + &t.loss)?;
-                (m.caps_temporal, m.caps_spatial) = t.values()?;
-            }
+            let (p, s) = (&pi.params, pi.state.as_ref());
+            let (loss_pi, terms) = caps::add_caps(
+                &self.caps,
+                (&objective + &pi.penalty)?,
+                &*self.actor,
+                &b.obs,
+                b.hid.as_ref(),
+                (p, s),
+                &b.next_obs,
+                &mut self.rng,
+            )?;
+            (m.caps_temporal, m.caps_spatial) = terms;
             self.actor_opt
                 .step(&backward_detached(&loss_pi, &self.vars)?)?;
             soft_update(&self.vars, "critic.", "critic_target.", c.tau)?;
