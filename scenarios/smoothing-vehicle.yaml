@@ -11,7 +11,7 @@
 # run, SmODE about 6 (docs/results/table1-s9).
 env: vehicle-dlc
 what: smoothing
-variants: []             # all seven: mlp, mlp-caps0.1, mlp-caps1, mlp-afilter0.5, mlp-afilter0.8, lipsnet, smode
+variants: []             # all eight: mlp, mlp-caps0.1, mlp-caps1, mlp-afilter0.5, mlp-afilter0.8, lipsnet, lipsnet-pp, smode
 noise_kind: gaussian
 levels: [0.0, 0.05, 0.1, 0.2]
 seeds: 5

@@ -198,7 +198,7 @@ impl<'a> Trainer<'a> {
         let eval_inner = crate::envs::make_env(sc.env, &sc.env_config)?;
         let eval_env = NoisyEnv::new(eval_inner, sc.noise.clone(), 0);
         let (agent, lc) = make_agent(sc, obs_dim, act_dim)?;
-        let stateless = sc.eval.stateless && agent.actor().state_dim() > 0;
+        let stateless = sc.eval.stateless && sc.net.has_ode_state();
         let state_dim = if agent.needs_true_state() {
             envs.state_dim()
         } else {

@@ -311,7 +311,7 @@ fn unknown_names_list_the_valid_ones() {
     fails(
         &["train", "--net", "transformer"],
         t.path(),
-        "unknown net 'transformer'; valid: mlp, lipsnet, ltc, smode",
+        "unknown net 'transformer'; valid: mlp, lipsnet, lipsnet-pp, ltc, smode",
     );
     fails(
         &["train", "--algo", "ppo"],

@@ -30,7 +30,7 @@ pub enum What {
     /// Paper App. E, Table 7: the four networks with TD3 on Walker2d and Ant.
     Td3,
     /// Issue #21: every way to smooth a policy on one task under one protocol: the MLP plain,
-    /// with CAPS and with a training-mode action filter, LipsNet and SmODE.
+    /// with CAPS and with a training-mode action filter, LipsNet, LipsNet++ and SmODE.
     Smoothing,
 }
 
@@ -226,6 +226,7 @@ fn smoothing_arms() -> Vec<Arm> {
         filter("mlp-afilter0.5", "0.5"),
         filter("mlp-afilter0.8", "0.8"),
         arm("lipsnet", &[("net", "lipsnet")]),
+        arm("lipsnet-pp", &[("net", "lipsnet-pp")]),
         arm("smode", &[("net", "smode")]),
     ]
 }

@@ -106,7 +106,7 @@ pub enum JacobianOrder {
 
 /// GOPS' weight init: Kaiming-normal (fan-in, ReLU gain √2) when a ReLU follows, else
 /// Xavier-normal with gain 1; bias PyTorch default U(±1/√fan_in), shifted by `bias_shift`.
-fn gops_linear(
+pub(crate) fn gops_linear(
     in_dim: usize,
     out_dim: usize,
     relu_follows: bool,
@@ -262,44 +262,7 @@ impl LipsNet {
         order: JacobianOrder,
     ) -> candle_core::Result<Tensor> {
         let ws: Vec<&Tensor> = self.f_net.iter().map(|l| l.weight()).collect();
-        let n = ws.len();
-        match order {
-            JacobianOrder::InputSide => {
-                // Jᵀ [B, in, h]: starts as W_1ᵀ, then ⊙ σ′(z_k) and · W_{k+1}ᵀ.
-                let mut jt =
-                    ws[0]
-                        .t()?
-                        .unsqueeze(0)?
-                        .broadcast_as((b, self.obs_dim, ws[0].dim(0)?))?;
-                for k in 0..n - 1 {
-                    let dk = self.act.derivative(&pre[k])?.unsqueeze(1)?;
-                    let h = ws[k + 1].dim(1)?;
-                    let masked = jt.broadcast_mul(&dk)?.reshape((b * self.obs_dim, h))?;
-                    jt = masked.matmul(&ws[k + 1].t()?)?.reshape((
-                        b,
-                        self.obs_dim,
-                        ws[k + 1].dim(0)?,
-                    ))?;
-                }
-                jt.transpose(1, 2)?.contiguous()
-            }
-            JacobianOrder::OutputSide => {
-                // G [B, out, h]: starts as W_L, then ⊙ σ′(z_k) and · W_k.
-                let mut g =
-                    ws[n - 1]
-                        .unsqueeze(0)?
-                        .broadcast_as((b, self.out_dim, ws[n - 1].dim(1)?))?;
-                for k in (0..n - 1).rev() {
-                    let dk = self.act.derivative(&pre[k])?.unsqueeze(1)?;
-                    let h = ws[k].dim(0)?;
-                    let masked = g.broadcast_mul(&dk)?.reshape((b * self.out_dim, h))?;
-                    g = masked
-                        .matmul(ws[k])?
-                        .reshape((b, self.out_dim, ws[k].dim(1)?))?;
-                }
-                g.contiguous()
-            }
-        }
+        mlp_jacobian(&ws, self.act, pre, b, order)
     }
 
     /// The cheaper accumulation order for this network's sizes.
@@ -337,6 +300,51 @@ impl LipsNet {
 
     pub fn config(&self) -> &LipsNetConfig {
         &self.cfg
+    }
+}
+
+/// The per-sample Jacobian [B, out, in] of an MLP whose layers have weights `ws` ([out, in]
+/// each, the last one linear) and hidden pre-activations `pre`, built from ordinary tensor ops
+/// so one first-order backward differentiates it: J = W_L·D_{L−1}·W_{L−1}···D_1·W_1.
+pub(crate) fn mlp_jacobian(
+    ws: &[&Tensor],
+    act: Activation,
+    pre: &[Tensor],
+    b: usize,
+    order: JacobianOrder,
+) -> candle_core::Result<Tensor> {
+    let (in_dim, out_dim) = (ws[0].dim(1)?, ws[ws.len() - 1].dim(0)?);
+    let n = ws.len();
+    match order {
+        JacobianOrder::InputSide => {
+            // Jᵀ [B, in, h]: starts as W_1ᵀ, then ⊙ σ′(z_k) and · W_{k+1}ᵀ.
+            let mut jt = ws[0]
+                .t()?
+                .unsqueeze(0)?
+                .broadcast_as((b, in_dim, ws[0].dim(0)?))?;
+            for k in 0..n - 1 {
+                let dk = act.derivative(&pre[k])?.unsqueeze(1)?;
+                let h = ws[k + 1].dim(1)?;
+                let masked = jt.broadcast_mul(&dk)?.reshape((b * in_dim, h))?;
+                jt = masked
+                    .matmul(&ws[k + 1].t()?)?
+                    .reshape((b, in_dim, ws[k + 1].dim(0)?))?;
+            }
+            jt.transpose(1, 2)?.contiguous()
+        }
+        JacobianOrder::OutputSide => {
+            // G [B, out, h]: starts as W_L, then ⊙ σ′(z_k) and · W_k.
+            let mut g = ws[n - 1]
+                .unsqueeze(0)?
+                .broadcast_as((b, out_dim, ws[n - 1].dim(1)?))?;
+            for k in (0..n - 1).rev() {
+                let dk = act.derivative(&pre[k])?.unsqueeze(1)?;
+                let h = ws[k].dim(0)?;
+                let masked = g.broadcast_mul(&dk)?.reshape((b * out_dim, h))?;
+                g = masked.matmul(ws[k])?.reshape((b, out_dim, ws[k].dim(1)?))?;
+            }
+            g.contiguous()
+        }
     }
 }
 

@@ -8,6 +8,7 @@ pub mod kernels;
 pub mod kind;
 pub mod layers;
 pub mod lipsnet;
+pub mod lipsnet_pp;
 pub mod ltc;
 pub mod mlp;
 pub mod retention;
@@ -23,6 +24,7 @@ pub use actor::{Actor, ActorOut, Head, LOG_STD_MAX, LOG_STD_MIN};
 pub use kind::NetKind;
 pub use layers::Activation;
 pub use lipsnet::LipsNetConfig;
+pub use lipsnet_pp::LipsNetPpConfig;
 pub use ltc::LtcConfig;
 pub use mlp::MlpConfig;
 pub use smode::SmodeConfig;
@@ -34,6 +36,7 @@ pub struct NetsConfig {
     pub mlp: MlpConfig,
     pub smode: SmodeConfig,
     pub lipsnet: LipsNetConfig,
+    pub lipsnet_pp: LipsNetPpConfig,
     pub ltc: LtcConfig,
 }
 
@@ -52,6 +55,7 @@ impl NetsConfig {
         self.mlp.validate()?;
         self.smode.validate()?;
         self.lipsnet.validate()?;
+        self.lipsnet_pp.validate()?;
         self.ltc.validate()?;
         Ok(())
     }
@@ -65,7 +69,7 @@ impl NetsConfig {
                 checkpoint: "opt.actor_k.",
                 lr: self.lipsnet.k_lr,
             }],
-            NetKind::Mlp | NetKind::Ltc | NetKind::Smode => Vec::new(),
+            NetKind::Mlp | NetKind::LipsNetPp | NetKind::Ltc | NetKind::Smode => Vec::new(),
         }
     }
 }
@@ -90,5 +94,12 @@ pub fn build_actor(
             vb,
         )?),
         NetKind::Ltc => Box::new(ltc::Ltc::new(&cfg.ltc, obs_dim, act_dim, head, vb)?),
+        NetKind::LipsNetPp => Box::new(lipsnet_pp::LipsNetPp::new(
+            &cfg.lipsnet_pp,
+            obs_dim,
+            act_dim,
+            head,
+            vb,
+        )?),
     })
 }
