@@ -72,6 +72,10 @@ impl Default for LipsNetPpConfig {
 }
 
 impl LipsNetPpConfig {
+    pub fn is_default(&self) -> bool {
+        *self == LipsNetPpConfig::default()
+    }
+
     pub fn validate(&self) -> std::result::Result<(), String> {
         if self.window == 0 || self.window > 1000 {
             return Err(format!(

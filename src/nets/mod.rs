@@ -36,6 +36,9 @@ pub struct NetsConfig {
     pub mlp: MlpConfig,
     pub smode: SmodeConfig,
     pub lipsnet: LipsNetConfig,
+    /// Written to config.yaml only when set, so a grid started by a build without LipsNet++
+    /// (whose config.yaml has no such section) continues with this one.
+    #[serde(skip_serializing_if = "LipsNetPpConfig::is_default")]
     pub lipsnet_pp: LipsNetPpConfig,
     pub ltc: LtcConfig,
 }
