@@ -65,12 +65,15 @@ pub fn high_frequency_share(x: &[f64], cutoff: f64) -> f64 {
     if total <= 0.0 { 0.0 } else { hi / total }
 }
 
-/// Roll `actor` for `episodes` episodes under `noise`, through the deployment `filters`,
+/// Roll `actor` for `episodes` episodes under `noise` (then the run's training-mode
+/// observation filter of β `obs_filter`, if it has one), through the deployment `filters`,
 /// recording every step (the action recorded is the one the task receives).
+#[allow(clippy::too_many_arguments)]
 pub fn trace(
     actor: &dyn Actor,
     env: Box<dyn Env>,
     noise: NoiseSpec,
+    obs_filter: Option<f64>,
     episodes: usize,
     seed: u64,
     cutoff: f64,
@@ -78,7 +81,8 @@ pub fn trace(
 ) -> Result<Trace> {
     let mut policy = Policy::with_filters(actor, filters);
     let mut meter = RetentionMeter::for_actor(actor);
-    let mut tr = trace_with(env, noise, episodes, seed, cutoff, &mut |obs, _, start| {
+    let env = noisy_env(env, noise, seed).with_obs_filter(obs_filter);
+    let mut tr = trace_with(env, episodes, seed, cutoff, &mut |obs, _, start| {
         if start {
             policy.reset();
         }
@@ -109,8 +113,7 @@ pub fn trace_controller(
     cutoff: f64,
 ) -> Result<Trace> {
     trace_with(
-        env,
-        NoiseSpec::default(),
+        noisy_env(env, NoiseSpec::default(), seed),
         episodes,
         seed,
         cutoff,
@@ -123,20 +126,20 @@ pub fn trace_controller(
     )
 }
 
+/// `env` under `noise` from the evaluation noise stream of `seed`.
+fn noisy_env(env: Box<dyn Env>, noise: NoiseSpec, seed: u64) -> NoisyEnv {
+    let noise_seed = crate::params::sub_seed(seed, crate::params::SEED_EVAL_NOISE);
+    NoisyEnv::new(env, noise, noise_seed)
+}
+
 /// The shared loop: `act(observation, true state, episode start)` gives each action.
 fn trace_with(
-    env: Box<dyn Env>,
-    noise: NoiseSpec,
+    mut env: NoisyEnv,
     episodes: usize,
     seed: u64,
     cutoff: f64,
     act: &mut dyn FnMut(&[f64], &[f64], bool) -> Result<Vec<f64>>,
 ) -> Result<Trace> {
-    let mut env = NoisyEnv::new(
-        env,
-        noise,
-        crate::params::sub_seed(seed, crate::params::SEED_EVAL_NOISE),
-    );
     let mut rng =
         ChaCha12Rng::seed_from_u64(crate::params::sub_seed(seed, crate::params::SEED_EVAL_ENV));
     let (mut rows, mut returns, mut fls, mut hfs) =

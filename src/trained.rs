@@ -121,7 +121,7 @@ impl TrainedRun {
         let sc = &self.scenario;
         let inner = crate::envs::make_env(sc.env, &sc.env_config)?;
         let noise_seed = sub_seed(seed, SEED_EVAL_NOISE);
-        let env = NoisyEnv::new(inner, noise, noise_seed);
+        let env = sc.env_config.noisy(inner, noise, noise_seed);
         let rng = ChaCha12Rng::seed_from_u64(sub_seed(seed, SEED_EVAL_ENV));
         Ok((env, rng, noise_seed))
     }

@@ -196,7 +196,7 @@ impl<'a> Trainer<'a> {
         let envs = Envs::new(sc.env, &sc.env_config, &sc.noise, sc.seed, sc.num_envs)?;
         let (obs_dim, act_dim) = (envs.obs_dim(), envs.act_dim());
         let eval_inner = crate::envs::make_env(sc.env, &sc.env_config)?;
-        let eval_env = NoisyEnv::new(eval_inner, sc.noise.clone(), 0);
+        let eval_env = sc.env_config.noisy(eval_inner, sc.noise.clone(), 0);
         let (agent, lc) = make_agent(sc, obs_dim, act_dim)?;
         let stateless = sc.eval.stateless && sc.net.has_ode_state();
         let state_dim = if agent.needs_true_state() {

@@ -74,9 +74,7 @@ fn direct_2d(x: &[Vec<f64>], w: &[C]) -> Vec<f64> {
                     s = (s.0 + v * c.0, s.1 + v * c.1);
                 }
             }
-            y[k][l] = mul((s.0 * norm, s.1 * norm),
-                w[k * lb + l],
-            );
+            y[k][l] = mul((s.0 * norm, s.1 * norm), w[k * lb + l]);
         }
     }
     // Inverse over time at t = 0 (ortho): Σ_k Y[k, l] / √T; then the real inverse over d (ortho

@@ -1,4 +1,5 @@
-//! The smoothing methods end to end (issue #21): CAPS and the training-mode action filter train
+//! The smoothing methods end to end (issue #21): CAPS and the training-mode action and
+//! observation filters train
 //! and evaluate with `smode train` / `smode eval` on LQR, vehicle-dlc and Walker2d under every
 //! algorithm that task runs, with their progress.csv columns; bad settings are one line, exit 2,
 //! nothing written.
@@ -54,9 +55,11 @@ const CAPS: [&str; 6] = [
     "--set",
     "caps.sigma=0.1",
 ];
-const FILTER: [&str; 2] = [
+const FILTER: [&str; 4] = [
     "--set",
     "env_config.action_filter={beta: 0.6, in_obs: true}",
+    "--set",
+    "env_config.obs_filter={beta: 0.4}",
 ];
 
 /// Per task: its short-run arguments and the algorithms to run it with.
@@ -128,7 +131,10 @@ fn caps_and_the_training_filter_train_and_evaluate_on_every_task() {
                 let config = std::fs::read_to_string(dir.join("config.yaml")).unwrap();
                 match method {
                     "caps" => assert!(config.contains("lambda_t: 0.5"), "{config}"),
-                    _ => assert!(config.contains("action_filter:"), "{config}"),
+                    _ => assert!(
+                        config.contains("action_filter:") && config.contains("obs_filter:"),
+                        "{config}"
+                    ),
                 }
                 let run = dir.to_str().unwrap();
                 let o = smode(
@@ -175,6 +181,10 @@ fn bad_smoothing_settings_are_one_line() {
         (
             "env_config.action_filter={beta: -0.2, in_obs: false}",
             "env_config.action_filter.beta must be in [0, 1)",
+        ),
+        (
+            "env_config.obs_filter={beta: 1.5}",
+            "env_config.obs_filter.beta must be in [0, 1)",
         ),
     ];
     for (set, expect) in cases {

@@ -7,7 +7,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
 use smode::envs::filtered::{ActionFilterConfig, FilteredEnv};
 use smode::envs::vehicle::RefPath;
-use smode::envs::{EnvConfig, EnvKind, NoiseKind, NoiseSpec, NoisyEnv, make_env, make_model};
+use smode::envs::{Env, EnvConfig, EnvKind, NoiseKind, NoiseSpec, NoisyEnv, make_env, make_model};
 
 fn with_filter(beta: f64, in_obs: bool) -> EnvConfig {
     EnvConfig {
@@ -171,4 +171,105 @@ fn beta_outside_the_unit_interval_is_refused() {
             "{e}"
         );
     }
+}
+
+fn with_obs_filter(beta: f64) -> EnvConfig {
+    EnvConfig {
+        obs_filter: Some(smode::envs::filtered::ObsFilterConfig { beta }),
+        ..EnvConfig::default()
+    }
+}
+
+#[test]
+fn the_observation_filter_smooths_the_noisy_observation() {
+    let noise = NoiseSpec {
+        kind: NoiseKind::Gaussian,
+        level: 0.3,
+        ..NoiseSpec::default()
+    };
+    let env = EnvKind::Vehicle(RefPath::DoubleLaneChange);
+    let cfg = with_obs_filter(0.6);
+    let mut filtered = cfg.noisy(make_env(env, &cfg).unwrap(), noise.clone(), 21);
+    let mut plain = NoisyEnv::new(make_env(env, &EnvConfig::default()).unwrap(), noise, 21);
+    assert_eq!(filtered.state_dim(), plain.state_dim() + plain.obs_dim());
+    let mut by_hand = smode::lowpass::LowPass::new(0.6);
+    let o = filtered.reset(&mut ChaCha12Rng::seed_from_u64(4));
+    assert_eq!(
+        o,
+        by_hand.apply(&plain.reset(&mut ChaCha12Rng::seed_from_u64(4)))
+    );
+    for a in actions(15, 2) {
+        let (sf, sp) = (filtered.step(&a).unwrap(), plain.step(&a).unwrap());
+        let want = by_hand.apply(&sp.obs);
+        assert_eq!(sf.obs, want);
+        // The true state carries the filter's memory, the observation just returned.
+        let ts = filtered.true_state();
+        assert_eq!(ts[ts.len() - want.len()..], want[..]);
+    }
+}
+
+#[test]
+fn the_observation_filter_model_twin_and_snapshot_agree_with_the_task() {
+    // Both filters at once: the observation filter leaves the appended action alone.
+    let mut cfg = with_filter(0.5, true);
+    cfg.obs_filter = with_obs_filter(0.7).obs_filter;
+    let kind = EnvKind::Lqr;
+    let mut task = cfg.noisy(make_env(kind, &cfg).unwrap(), NoiseSpec::default(), 0);
+    let model = make_model(kind, &cfg).unwrap().unwrap();
+    assert_eq!(model.state_dim(), task.state_dim());
+    task.reset(&mut ChaCha12Rng::seed_from_u64(8));
+    let acts = actions(12, 1);
+    let mut restored: Option<NoisyEnv> = None;
+    for (i, a) in acts.iter().enumerate() {
+        let s = task.true_state();
+        let st = Tensor::from_vec(
+            s.iter().map(|&v| v as f32).collect::<Vec<_>>(),
+            (1, s.len()),
+            &Device::Cpu,
+        )
+        .unwrap();
+        let at = Tensor::from_vec(vec![a[0] as f32], (1, 1), &Device::Cpu).unwrap();
+        let step = task.step(a).unwrap();
+        let next = model.step(&st, &at).unwrap();
+        let clean = model.observe(&next.state).unwrap();
+        let (state, obs) = model.filter_observation(&next.state, clean).unwrap();
+        let got_s = state.squeeze(0).unwrap().to_vec1::<f32>().unwrap();
+        let got_o = obs.squeeze(0).unwrap().to_vec1::<f32>().unwrap();
+        for (g, w) in got_s.iter().zip(task.true_state()) {
+            assert!(
+                (*g as f64 - w).abs() < 1e-4 * (1.0 + w.abs()),
+                "step {i} state"
+            );
+        }
+        for (g, w) in got_o.iter().zip(&step.obs) {
+            assert!(
+                (*g as f64 - w).abs() < 1e-4 * (1.0 + w.abs()),
+                "step {i} obs"
+            );
+        }
+        // The appended previous action is the applied one, unfiltered.
+        assert_eq!(step.obs[2], task.last_applied_action().unwrap()[0]);
+        match &mut restored {
+            // From a snapshot after step 5, a fresh task continues exactly as this one.
+            Some(other) => assert_eq!(other.step(a).unwrap().obs, step.obs, "step {i}"),
+            None if i == 5 => {
+                let mut other = cfg.noisy(make_env(kind, &cfg).unwrap(), NoiseSpec::default(), 0);
+                other.reset(&mut ChaCha12Rng::seed_from_u64(99));
+                other.restore(&task.snapshot()).unwrap();
+                restored = Some(other);
+            }
+            None => {}
+        }
+    }
+}
+
+#[test]
+fn observation_filter_beta_is_checked() {
+    let e = with_obs_filter(1.0)
+        .check_used_by(EnvKind::Lqr)
+        .unwrap_err();
+    assert!(
+        e.starts_with("env_config.obs_filter.beta must be in [0, 1)"),
+        "{e}"
+    );
 }

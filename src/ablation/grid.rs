@@ -30,7 +30,8 @@ pub enum What {
     /// Paper App. E, Table 7: the four networks with TD3 on Walker2d and Ant.
     Td3,
     /// Issue #21: every way to smooth a policy on one task under one protocol: the MLP plain,
-    /// with CAPS and with a training-mode action filter, LipsNet, LipsNet++ and SmODE.
+    /// with CAPS and with training-mode action and observation filters, LipsNet, LipsNet++ and
+    /// SmODE.
     Smoothing,
 }
 
@@ -195,7 +196,9 @@ const PAPER_NETS: [NetKind; 4] = [NetKind::Mlp, NetKind::Smode, NetKind::LipsNet
 /// task's algorithm and protocol, a sweep of its strength where it has one. CAPS' weights and
 /// σ are assumed (the paper tunes them per task; its values were not reachable here), a decade
 /// apart so the frontier shows the trade-off; the filter's β give time constants of 1.4 and 4.5
-/// steps (−1/ln β), with the previous filtered action in the observation.
+/// steps (−1/ln β), with the previous filtered action in the observation; the observation
+/// filter's β = 0.5 is where the deployment-only one kept the MLP's return at noise 0.2
+/// (docs/results/deploy-filters.md).
 fn smoothing_arms() -> Vec<Arm> {
     let arm = |name: &str, sets: &[(&'static str, &str)]| Arm {
         name: name.to_string(),
@@ -225,6 +228,10 @@ fn smoothing_arms() -> Vec<Arm> {
         caps("mlp-caps1", "1"),
         filter("mlp-afilter0.5", "0.5"),
         filter("mlp-afilter0.8", "0.8"),
+        Arm {
+            name: "mlp-ofilter0.5".into(),
+            sets: vec![("net", "mlp".into()), ("env_config.obs_filter", "{beta: 0.5}".into())],
+        },
         arm("lipsnet", &[("net", "lipsnet")]),
         arm("lipsnet-pp", &[("net", "lipsnet-pp")]),
         arm("smode", &[("net", "smode")]),

@@ -88,7 +88,7 @@ impl Envs {
         let mut slots = Vec::with_capacity(n);
         let inners = crate::envs::make_envs(env, cfg, n)?;
         for (i, inner) in inners.into_iter().enumerate() {
-            let mut env = NoisyEnv::new(inner, noise.clone(), env_seed(seed, SEED_TRAIN_NOISE, i));
+            let mut env = cfg.noisy(inner, noise.clone(), env_seed(seed, SEED_TRAIN_NOISE, i));
             let mut reset_rng = ChaCha12Rng::seed_from_u64(env_seed(seed, SEED_ENV, i));
             let obs = env.reset(&mut reset_rng);
             slots.push(Slot {
@@ -188,7 +188,7 @@ impl Envs {
         let (mut hids, mut next_hids) = self.acted.take().unwrap_or_default();
         let run = |slot: &mut Slot, action: &Vec<f64>| -> Result<Outcome> {
             let true_state = if with_true_state {
-                slot.env.inner.true_state()
+                Env::true_state(&slot.env)
             } else {
                 Vec::new()
             };

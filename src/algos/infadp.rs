@@ -389,6 +389,8 @@ impl Infadp {
                 let noise = self.noise_like(&obs)?;
                 obs = (obs + noise)?;
             }
+            // A training-mode observation filter sees the noisy observation (identity without).
+            (state, obs) = self.model.filter_observation(&state, obs)?;
             discount *= self.cfg.gamma;
         }
         let v_end = self.critic_target.forward(&obs)?;

@@ -137,6 +137,7 @@ fn trace_run(
         run.actor.as_ref(),
         env,
         noise.clone(),
+        sc.env_config.obs_filter.map(|f| f.beta),
         a.episodes,
         seed,
         a.cutoff,

@@ -87,4 +87,14 @@ pub trait Model: Send + Sync {
     fn step(&self, state: &Tensor, action: &Tensor) -> candle_core::Result<ModelStep>;
     /// Noise-free observation of a batch of states.
     fn observe(&self, state: &Tensor) -> candle_core::Result<Tensor>;
+    /// What the policy sees of a (noisy) observation `obs` of `state`, and the state that
+    /// remembers it: an observation filter inside the task acts here ([`crate::envs::filtered`]).
+    /// By default the observation as it is.
+    fn filter_observation(
+        &self,
+        state: &Tensor,
+        obs: Tensor,
+    ) -> candle_core::Result<(Tensor, Tensor)> {
+        Ok((state.clone(), obs))
+    }
 }

@@ -9,6 +9,11 @@
 //! With `in_obs`, ā_{t−1} is appended to the observation (zeros at an episode's first step),
 //! so the task stays Markov for the critic and the actor. The appended part is the agent's own
 //! action, known exactly: observation noise is not added to it ([`Env::clean_obs_tail`]).
+//!
+//! The observation filter ō_t = β·ō_{t−1} + (1 − β)·(o_t + n_t) acts after the noise, so it
+//! lives in [`super::NoisyEnv`]; its model twin is [`FilteredObsModel`], whose state carries
+//! ō and which filters the noisy predicted observation INFADP hands it
+//! ([`Model::filter_observation`]).
 
 use candle_core::{D, Tensor};
 use rand_chacha::ChaCha12Rng;
@@ -36,6 +41,21 @@ fn yes() -> bool {
 impl ActionFilterConfig {
     pub fn validate(&self) -> std::result::Result<(), String> {
         check_beta("env_config.action_filter.beta", self.beta)
+    }
+}
+
+/// `env_config.obs_filter`: the training-mode observation filter (after the noise,
+/// [`super::NoisyEnv::with_obs_filter`]).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ObsFilterConfig {
+    /// β ∈ [0, 1): 0 passes the observation through.
+    pub beta: f64,
+}
+
+impl ObsFilterConfig {
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        check_beta("env_config.obs_filter.beta", self.beta)
     }
 }
 
@@ -224,5 +244,80 @@ impl Model for FilteredModel {
         } else {
             Ok(o)
         }
+    }
+}
+
+/// The observation filter inside a model: the state is [s, ō] with ō the filter's last output
+/// (the sensor part of the observation), and INFADP passes each noisy predicted observation
+/// through [`Model::filter_observation`].
+pub struct FilteredObsModel {
+    inner: Box<dyn Model>,
+    beta: f64,
+    /// Sensor entries of the inner model's observation (its clean tail excluded).
+    sensor: usize,
+}
+
+impl FilteredObsModel {
+    pub fn new(inner: Box<dyn Model>, beta: f64) -> candle_core::Result<Self> {
+        let probe = Tensor::zeros(
+            (1, inner.state_dim()),
+            candle_core::DType::F32,
+            &candle_core::Device::Cpu,
+        )?;
+        let sensor = inner.observe(&probe)?.dim(1)? - inner.clean_obs_tail();
+        Ok(FilteredObsModel {
+            inner,
+            beta,
+            sensor,
+        })
+    }
+}
+
+impl Model for FilteredObsModel {
+    fn state_dim(&self) -> usize {
+        self.inner.state_dim() + self.sensor
+    }
+    fn act_dim(&self) -> usize {
+        self.inner.act_dim()
+    }
+    fn clean_obs_tail(&self) -> usize {
+        self.inner.clean_obs_tail()
+    }
+    fn step(&self, state: &Tensor, action: &Tensor) -> candle_core::Result<ModelStep> {
+        let n = self.inner.state_dim();
+        let st = self.inner.step(&state.narrow(D::Minus1, 0, n)?, action)?;
+        let memory = state.narrow(D::Minus1, n, self.sensor)?;
+        Ok(ModelStep {
+            state: Tensor::cat(&[&st.state, &memory], D::Minus1)?,
+            reward: st.reward,
+            done: st.done,
+        })
+    }
+    /// The clean observation; the filter acts in [`Model::filter_observation`], after noise.
+    fn observe(&self, state: &Tensor) -> candle_core::Result<Tensor> {
+        self.inner
+            .observe(&state.narrow(D::Minus1, 0, self.inner.state_dim())?)
+    }
+    fn filter_observation(
+        &self,
+        state: &Tensor,
+        obs: Tensor,
+    ) -> candle_core::Result<(Tensor, Tensor)> {
+        let n = self.inner.state_dim();
+        let (s, memory) = (
+            state.narrow(D::Minus1, 0, n)?,
+            state.narrow(D::Minus1, n, self.sensor)?,
+        );
+        let (state, obs) = self.inner.filter_observation(&s, obs)?;
+        let sensor = obs.narrow(D::Minus1, 0, self.sensor)?;
+        let filtered = ((&memory * self.beta)? + (&sensor * (1.0 - self.beta))?)?;
+        let cols = obs.dim(D::Minus1)?;
+        let obs = if cols > self.sensor {
+            let tail = obs.narrow(D::Minus1, self.sensor, cols - self.sensor)?;
+            Tensor::cat(&[&filtered, &tail], D::Minus1)?
+        } else {
+            filtered.clone()
+        };
+        Ok((Tensor::cat(&[&state, &filtered], D::Minus1)?, obs))
     }
 }

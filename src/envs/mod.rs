@@ -36,6 +36,10 @@ pub struct EnvConfig {
     /// evaluated in ([`filtered`]); unset: none.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub action_filter: Option<filtered::ActionFilterConfig>,
+    /// Every task: the observation low-pass filter after the noise, in training and
+    /// evaluation ([`NoisyEnv::with_obs_filter`]); unset: none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub obs_filter: Option<filtered::ObsFilterConfig>,
 }
 
 impl Default for EnvConfig {
@@ -46,6 +50,7 @@ impl Default for EnvConfig {
             init_high: vec![1.0, 1.0],
             vehicle: None,
             action_filter: None,
+            obs_filter: None,
         }
     }
 }
@@ -64,6 +69,9 @@ impl EnvConfig {
     /// A setting `env` does not read, as the error line that says so.
     pub fn check_used_by(&self, env: EnvKind) -> std::result::Result<(), String> {
         if let Some(f) = &self.action_filter {
+            f.validate()?;
+        }
+        if let Some(f) = &self.obs_filter {
             f.validate()?;
         }
         let d = EnvConfig::default();
@@ -114,11 +122,21 @@ impl EnvConfig {
         }
     }
 
-    fn wrap_model(&self, model: Box<dyn Model>) -> Box<dyn Model> {
-        match self.action_filter {
+    fn wrap_model(&self, model: Box<dyn Model>) -> Result<Box<dyn Model>> {
+        let model: Box<dyn Model> = match self.action_filter {
             Some(f) => Box::new(filtered::FilteredModel::new(model, f)),
             None => model,
-        }
+        };
+        Ok(match self.obs_filter {
+            Some(f) => Box::new(filtered::FilteredObsModel::new(model, f.beta)?),
+            None => model,
+        })
+    }
+
+    /// The task under `noise` from a noise generator seeded with `seed`, with this section's
+    /// observation filter after the noise: every environment a run trains or is evaluated in.
+    pub fn noisy(&self, env: Box<dyn Env>, noise: NoiseSpec, seed: u64) -> NoisyEnv {
+        NoisyEnv::new(env, noise, seed).with_obs_filter(self.obs_filter.map(|f| f.beta))
     }
 }
 
@@ -144,5 +162,5 @@ pub fn make_model(kind: EnvKind, cfg: &EnvConfig) -> Result<Option<Box<dyn Model
         EnvKind::Vehicle(path) => Some(Box::new(vehicle::VehicleModel::new(cfg.vehicle(path)?))),
         EnvKind::Mujoco(_) => None,
     };
-    Ok(model.map(|m| cfg.wrap_model(m)))
+    model.map(|m| cfg.wrap_model(m)).transpose()
 }

@@ -10,10 +10,11 @@ use rand_chacha::ChaCha12Rng;
 use rand_distr::{Distribution, Normal, Uniform};
 use serde::{Deserialize, Serialize};
 
-use super::env::{Env, Step};
+use super::env::{Env, Step, bad_snapshot};
 use super::kind::EnvKind;
 use crate::Result;
 use crate::kind::Kind;
+use crate::lowpass::LowPass;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum NoiseKind {
@@ -198,11 +199,19 @@ impl NoiseSpec {
     }
 }
 
-/// An env whose observations carry noise from the wrapper's own seeded generator.
+/// An env whose observations carry noise from the wrapper's own seeded generator and,
+/// optionally, then pass a low-pass filter (the training-mode observation filter,
+/// `env_config.obs_filter`): ō_t = β·ō_{t−1} + (1 − β)·(o_t + n_t), ō_0 = o_0 + n_0, on the
+/// sensor part of the observation (not on a clean tail such as the previous action). The
+/// filter's memory ō_t joins the true state and the snapshot, so a model-based algorithm
+/// rolls the same filter and a run resumes mid-episode exactly.
 pub struct NoisyEnv {
     pub inner: Box<dyn Env>,
     pub spec: NoiseSpec,
     rng: ChaCha12Rng,
+    filter: Option<LowPass>,
+    /// ō_t, the filter's last output (sensor part), once an episode has started.
+    memory: Option<Vec<f64>>,
 }
 
 impl NoisyEnv {
@@ -211,6 +220,29 @@ impl NoisyEnv {
             inner,
             spec,
             rng: ChaCha12Rng::seed_from_u64(seed),
+            filter: None,
+            memory: None,
+        }
+    }
+
+    /// The same env with the observation filter of β `beta` after the noise (None: none).
+    pub fn with_obs_filter(mut self, beta: Option<f64>) -> Self {
+        self.filter = beta.map(LowPass::new);
+        self
+    }
+
+    /// Sensor entries of the observation (all but the task's clean tail).
+    fn sensor_dim(&self) -> usize {
+        self.inner.obs_dim() - self.inner.clean_obs_tail()
+    }
+
+    /// Filter the sensor part of `obs` in place and remember it.
+    fn filter_obs(&mut self, obs: &mut [f64]) {
+        let n = self.sensor_dim();
+        if let Some(f) = &mut self.filter {
+            let y = f.apply(&obs[..n]);
+            obs[..n].copy_from_slice(&y);
+            self.memory = Some(y);
         }
     }
 
@@ -231,13 +263,25 @@ impl NoisyEnv {
     pub fn reset(&mut self, rng: &mut ChaCha12Rng) -> Vec<f64> {
         let mut obs = self.inner.reset(rng);
         self.add_noise(&mut obs);
+        if let Some(f) = &mut self.filter {
+            f.reset();
+        }
+        self.filter_obs(&mut obs);
         obs
     }
 
     pub fn step(&mut self, action: &[f64]) -> Result<Step> {
         let mut step = self.inner.step(action)?;
         self.add_noise(&mut step.obs);
+        self.filter_obs(&mut step.obs);
         Ok(step)
+    }
+
+    /// The filter's memory, or zeros before an episode has started.
+    fn memory_or_zeros(&self) -> Vec<f64> {
+        self.memory
+            .clone()
+            .unwrap_or_else(|| vec![0.0; self.sensor_dim()])
     }
 
     /// Noise on the sensor part of `obs` (all of it but the task's clean tail).
@@ -266,6 +310,11 @@ impl Env for NoisyEnv {
     }
     fn state_dim(&self) -> usize {
         self.inner.state_dim()
+            + if self.filter.is_some() {
+                self.sensor_dim()
+            } else {
+                0
+            }
     }
     fn max_steps(&self) -> usize {
         self.inner.max_steps()
@@ -277,13 +326,36 @@ impl Env for NoisyEnv {
         NoisyEnv::step(self, action)
     }
     fn true_state(&self) -> Vec<f64> {
-        self.inner.true_state()
+        let mut s = self.inner.true_state();
+        if self.filter.is_some() {
+            s.extend(self.memory_or_zeros());
+        }
+        s
     }
     fn snapshot(&self) -> Vec<f64> {
-        self.inner.snapshot()
+        let mut s = self.inner.snapshot();
+        if self.filter.is_some() {
+            s.extend(self.memory_or_zeros());
+        }
+        s
     }
     fn restore(&mut self, snap: &[f64]) -> Result<()> {
-        self.inner.restore(snap)
+        if self.filter.is_none() {
+            return self.inner.restore(snap);
+        }
+        let m = self.sensor_dim();
+        if snap.len() < m {
+            return Err(bad_snapshot(self.inner.name(), m, snap.len()));
+        }
+        let (inner, memory) = snap.split_at(snap.len() - m);
+        self.inner.restore(inner)?;
+        // A reset filter passes its first input through: this seeds it with ō_t.
+        if let Some(f) = &mut self.filter {
+            f.reset();
+            f.apply(memory);
+        }
+        self.memory = Some(memory.to_vec());
+        Ok(())
     }
     fn state_label(&self, i: usize) -> String {
         self.inner.state_label(i)
