@@ -34,6 +34,22 @@ const COLOURS: [RGBColor; 8] = [
     RGBColor(127, 127, 127),
 ];
 
+/// The line colours plus four more, so a frontier's dozen methods each get their own.
+const SCATTER_COLOURS: [RGBColor; 12] = [
+    COLOURS[0],
+    COLOURS[1],
+    COLOURS[2],
+    COLOURS[3],
+    COLOURS[4],
+    COLOURS[5],
+    COLOURS[6],
+    COLOURS[7],
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+    RGBColor(0, 0, 128),
+    RGBColor(0, 0, 0),
+];
+
 fn fonts() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
@@ -182,6 +198,9 @@ pub struct ScatterPanel {
     pub points: Vec<Point>,
     pub front: Vec<(f64, f64)>,
     pub front_label: String,
+    /// Axis ranges ((x0, x1), (y0, y1)); None: all markers with their bars. Bars reaching past
+    /// a given range are cut at its edge.
+    pub range: Option<((f64, f64), (f64, f64))>,
 }
 
 /// Draw scatter `panels` in a grid two wide, each `panel_w` × `h`, one colour per distinct
@@ -204,7 +223,7 @@ pub fn save_scatter_png(
     }
     let colour = |l: &str| {
         let i = labels.iter().position(|x| *x == l).unwrap_or(0);
-        COLOURS[i % COLOURS.len()]
+        SCATTER_COLOURS[i % SCATTER_COLOURS.len()]
     };
     let mut buf = vec![0u8; (w * ht * 3) as usize];
     let perr = |e: String| Error::config(format!("cannot draw {}: {e}", path.display()));
@@ -238,7 +257,8 @@ fn draw_scatter_panel(
         .points
         .iter()
         .flat_map(|p| [p.y - p.y_err, p.y + p.y_err]);
-    let (xr, yr) = (range(xs), range(ys));
+    let (xr, yr) = panel.range.unwrap_or_else(|| (range(xs), range(ys)));
+    let clip = |(x, y): (f64, f64)| (x.clamp(xr.0, xr.1), y.clamp(yr.0, yr.1));
     let mut chart = ChartBuilder::on(area)
         .caption(&panel.title, ("sans-serif", 20))
         .margin(12)
@@ -267,11 +287,12 @@ fn draw_scatter_panel(
                 PathElement::new(vec![(x, y), (x + 18, y)], grey.stroke_width(2))
             });
     }
-    for p in &panel.points {
+    let inside = |p: &&Point| (xr.0..=xr.1).contains(&p.x) && (yr.0..=yr.1).contains(&p.y);
+    for p in panel.points.iter().filter(inside) {
         let c = colour(&p.label);
         let bars = [
-            vec![(p.x - p.x_err, p.y), (p.x + p.x_err, p.y)],
-            vec![(p.x, p.y - p.y_err), (p.x, p.y + p.y_err)],
+            vec![clip((p.x - p.x_err, p.y)), clip((p.x + p.x_err, p.y))],
+            vec![clip((p.x, p.y - p.y_err)), clip((p.x, p.y + p.y_err))],
         ];
         chart
             .draw_series(
@@ -290,10 +311,31 @@ fn draw_scatter_panel(
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font(("sans-serif", 13))
-        .position(SeriesLabelPosition::LowerRight)
+        .position(emptiest_corner(&panel.points, xr, yr))
         .draw()
         .map_err(|e| perr(e.to_string()))?;
     Ok(())
+}
+
+/// The corner of the chart with the fewest markers near it, for the legend.
+fn emptiest_corner(points: &[Point], xr: (f64, f64), yr: (f64, f64)) -> SeriesLabelPosition {
+    let (xm, ym) = ((xr.0 + xr.1) / 2.0, (yr.0 + yr.1) / 2.0);
+    let count = |right: bool, upper: bool| {
+        points
+            .iter()
+            .filter(|p| (p.x > xm) == right && (p.y > ym) == upper)
+            .count()
+    };
+    [
+        (count(true, false), SeriesLabelPosition::LowerRight),
+        (count(true, true), SeriesLabelPosition::UpperRight),
+        (count(false, false), SeriesLabelPosition::LowerLeft),
+        (count(false, true), SeriesLabelPosition::UpperLeft),
+    ]
+    .into_iter()
+    .min_by_key(|(n, _)| *n)
+    .map(|(_, pos)| pos)
+    .unwrap_or(SeriesLabelPosition::LowerRight)
 }
 
 /// Indices of the points no other point beats on both axes (lower x and higher y, one of them

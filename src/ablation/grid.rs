@@ -230,7 +230,10 @@ fn smoothing_arms() -> Vec<Arm> {
         filter("mlp-afilter0.8", "0.8"),
         Arm {
             name: "mlp-ofilter0.5".into(),
-            sets: vec![("net", "mlp".into()), ("env_config.obs_filter", "{beta: 0.5}".into())],
+            sets: vec![
+                ("net", "mlp".into()),
+                ("env_config.obs_filter", "{beta: 0.5}".into()),
+            ],
         },
         arm("lipsnet", &[("net", "lipsnet")]),
         arm("lipsnet-pp", &[("net", "lipsnet-pp")]),

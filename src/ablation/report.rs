@@ -215,7 +215,34 @@ Return–smoothness Pareto front (no other variant has both a lower mean fluctua
     s
 }
 
-/// `frontier.png`: one panel per noise level, fluctuation against TAR, one marker per variant
+/// The axis ranges of a zoom on the front: the markers whose mean TAR is within
+/// max(1, half the front's worst TAR) below the front's worst, means only (their bars are cut);
+/// None when that leaves no marker out (the full panel already shows them all).
+fn near_front(points: &[Point], front: &[(f64, f64)]) -> Option<((f64, f64), (f64, f64))> {
+    let worst = front.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+    if !worst.is_finite() {
+        return None;
+    }
+    let floor = worst - (0.5 * worst.abs()).max(1.0);
+    let near: Vec<&Point> = points.iter().filter(|p| p.y >= floor).collect();
+    if near.len() == points.len() || near.len() < 2 {
+        return None;
+    }
+    let span = |v: Vec<f64>| {
+        let (lo, hi) = v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, &x| {
+            (a.0.min(x), a.1.max(x))
+        });
+        let pad = ((hi - lo) * 0.15).max(1e-3);
+        (lo - pad, hi + pad)
+    };
+    Some((
+        span(near.iter().map(|p| p.x).collect()),
+        span(near.iter().map(|p| p.y).collect()),
+    ))
+}
+
+/// `frontier.png`: one panel per noise level (and beside it a zoom on the front when an
+/// outlier squeezes the rest), fluctuation against TAR, one marker per variant
 /// with its spread over seeds (± std on both axes), the Pareto front drawn through the
 /// learned policies; MPC, when given, is one more marker (it sees the true state, so it is not
 /// on the front).
@@ -235,7 +262,7 @@ pub fn frontier(
     };
     let panels: Vec<ScatterPanel> = fronts(cells)
         .into_iter()
-        .map(|(level, front)| {
+        .map(|(level, front)| -> Vec<ScatterPanel> {
             let mut points: Vec<Point> = cells
                 .iter()
                 .filter(|c| c.level == level)
@@ -244,15 +271,31 @@ pub fn frontier(
             if let Some(m) = mpc {
                 points.push(point(format!("{MPC} (noise-free)"), m));
             }
-            ScatterPanel {
-                title: format!("{env}, {} noise {level}", kind.as_str()),
+            let front: Vec<(f64, f64)> = front.iter().map(|c| (c.fluctuation.0, c.tar.0)).collect();
+            let zoom = near_front(&points, &front);
+            let panel = |title: String, range| ScatterPanel {
+                title,
                 x_label: "action fluctuation ratio (lower is smoother)".into(),
                 y_label: "total average return".into(),
-                points,
-                front: front.iter().map(|c| (c.fluctuation.0, c.tar.0)).collect(),
+                points: points
+                    .iter()
+                    .map(|p| Point {
+                        label: p.label.clone(),
+                        ..*p
+                    })
+                    .collect(),
+                front: front.clone(),
                 front_label: "Pareto front".into(),
+                range,
+            };
+            let title = format!("{env}, {} noise {level}", kind.as_str());
+            let mut v = vec![panel(title.clone(), None)];
+            if let Some(r) = zoom {
+                v.push(panel(format!("{title}, near the front"), Some(r)));
             }
+            v
         })
+        .flatten()
         .collect();
     save_scatter_png(path, &panels, 640, 480)
 }

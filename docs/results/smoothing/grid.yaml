@@ -1,0 +1,11 @@
+env: vehicle-dlc
+what: smoothing
+variants: []
+noise_kind: gaussian
+levels:
+- 0.2
+seeds: 5
+steps: 200000
+eval_episodes: 20
+mpc_baseline: true
+set: {}

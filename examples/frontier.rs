@@ -1,0 +1,66 @@
+//! The return–smoothness frontier of results gathered from several places: a grid's
+//! `ablation.csv` plus rows for methods evaluated outside the grid (the deployment-only
+//! filters, from `smode eval --action-filter` on the grid's own runs), drawn exactly as
+//! `smode ablate` draws a grid's `frontier.png`, with its Pareto-front lines.
+//!
+//!   cargo run --release --example frontier -- OUT.png ENV ablation.csv [more.csv ...] [--mpc mpc.csv]
+//!
+//! Each CSV has the columns `variant, noise, seed, tar, fluctuation` (ablation.csv's; mpc.csv's
+//! rows are the MPC baseline). Prints the front per level.
+
+use std::path::PathBuf;
+
+use smode::ablation::report::{frontier, fronts_md, summarise};
+use smode::ablation::{MPC, RunResult};
+use smode::envs::NoiseKind;
+
+fn read(path: &str, as_variant: Option<&str>) -> Result<Vec<RunResult>, String> {
+    let mut r = csv::Reader::from_path(path).map_err(|e| format!("{path}: {e}"))?;
+    r.deserialize::<(String, f64, u64, f64, f64)>()
+        .map(|row| {
+            let (variant, level, seed, tar, fluctuation) =
+                row.map_err(|e| format!("{path}: {e}"))?;
+            Ok(RunResult {
+                variant: as_variant.map_or(variant, str::to_string),
+                level,
+                seed,
+                tar,
+                fluctuation,
+            })
+        })
+        .collect()
+}
+
+fn run(args: &[String]) -> Result<String, String> {
+    if args.len() < 3 {
+        return Err(
+            "usage: frontier OUT.png ENV results.csv [more.csv ...] [--mpc mpc.csv]".into(),
+        );
+    }
+    let (out, env) = (PathBuf::from(&args[0]), args[1].clone());
+    let mut results = Vec::new();
+    let mut mpc = None;
+    let mut rest = args[2..].iter();
+    while let Some(a) = rest.next() {
+        if a == "--mpc" {
+            let file = rest.next().ok_or("--mpc needs a file")?;
+            mpc = summarise(&read(file, Some(MPC))?).into_iter().next();
+        } else {
+            results.extend(read(a, None)?);
+        }
+    }
+    let cells = summarise(&results);
+    frontier(&out, &cells, mpc.as_ref(), &env, NoiseKind::Gaussian).map_err(|e| e.to_string())?;
+    Ok(fronts_md(&cells))
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    match run(&args) {
+        Ok(fronts) => print!("{fronts}"),
+        Err(e) => {
+            eprintln!("frontier: {e}");
+            std::process::exit(2);
+        }
+    }
+}
