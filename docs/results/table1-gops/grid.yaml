@@ -1,0 +1,17 @@
+env: vehicle-dlc
+what: nets
+variants:
+- mlp
+- smode
+noise_kind: gaussian
+levels:
+- 0.0
+- 0.05
+- 0.1
+- 0.2
+seeds: 5
+steps: 200000
+eval_episodes: 20
+mpc_baseline: true
+set:
+  infadp.rollout_noise: false
