@@ -33,7 +33,7 @@ fn irfft(z: &[C], n: usize) -> Vec<f64> {
         full[l] = v;
     }
     full[0].1 = 0.0;
-    if n % 2 == 0 {
+    if n.is_multiple_of(2) {
         full[n / 2].1 = 0.0;
     }
     for l in n / 2 + 1..n {

@@ -262,7 +262,7 @@ pub fn frontier(
     };
     let panels: Vec<ScatterPanel> = fronts(cells)
         .into_iter()
-        .map(|(level, front)| -> Vec<ScatterPanel> {
+        .flat_map(|(level, front)| -> Vec<ScatterPanel> {
             let mut points: Vec<Point> = cells
                 .iter()
                 .filter(|c| c.level == level)
@@ -295,7 +295,6 @@ pub fn frontier(
             }
             v
         })
-        .flatten()
         .collect();
     save_scatter_png(path, &panels, 640, 480)
 }

@@ -102,7 +102,7 @@ pub struct DftOperators {
 
 /// c_l of a real inverse transform of length n: DC and (even n) Nyquist once, others twice.
 fn hermitian_weight(l: usize, n: usize) -> f64 {
-    if l == 0 || (n % 2 == 0 && l == n / 2) {
+    if l == 0 || (n.is_multiple_of(2) && l == n / 2) {
         1.0
     } else {
         2.0
