@@ -220,6 +220,117 @@ fn reduced_table1_nets_grid_end_to_end() {
     );
 }
 
+/// The built-in smoothing grid (`--what smoothing`, scenarios/smoothing-lqr.yaml) cut down to 1
+/// seed, 2 levels and 1100 steps: every arm trains with its own method's settings, and the
+/// summary's Pareto front and `frontier.png` come from the same cells as `ablation.csv`.
+#[test]
+fn reduced_smoothing_grid_end_to_end() {
+    let tmp = tempfile::tempdir().unwrap();
+    let args = [
+        "ablate",
+        "--env",
+        "lqr",
+        "--what",
+        "smoothing",
+        "--seeds",
+        "1",
+        "--levels",
+        "0,0.4",
+        "--steps",
+        "1100",
+        "--eval-episodes",
+        "2",
+        "--jobs",
+        "2",
+        "--quiet",
+        "--out",
+        "out",
+    ];
+    let o = smode(&args, tmp.path());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let dir = tmp.path().join("out/ablation-lqr-smoothing");
+    let arms: [(&str, &[&str]); 10] = [
+        ("mlp", &["net: mlp\n"]),
+        (
+            "mlp-caps0.1",
+            &["lambda_t: 0.1\n", "lambda_s: 0.1\n", "sigma: 0.05\n"],
+        ),
+        ("mlp-caps1", &["lambda_t: 1.0\n", "lambda_s: 1.0\n"]),
+        (
+            "mlp-gradcaps1",
+            &["lambda_t: 1.0\n", "temporal: grad_caps\n"],
+        ),
+        (
+            "mlp-afilter0.5",
+            &["action_filter:\n    beta: 0.5\n    in_obs: true\n"],
+        ),
+        ("mlp-afilter0.8", &["action_filter:\n    beta: 0.8\n"]),
+        ("mlp-ofilter0.5", &["obs_filter:\n    beta: 0.5\n"]),
+        ("lipsnet", &["net: lipsnet\n"]),
+        ("lipsnet-pp", &["net: lipsnet-pp\n"]),
+        ("smode", &["net: smode\n"]),
+    ];
+    let mut r = csv::Reader::from_path(dir.join("ablation.csv")).unwrap();
+    let rows: Vec<csv::StringRecord> = r.records().map(|x| x.unwrap()).collect();
+    assert_eq!(rows.len(), arms.len() * 2);
+    for (arm, settings) in arms {
+        for level in ["0", "0.4"] {
+            let n = rows
+                .iter()
+                .filter(|r| &r[0] == arm && &r[1] == level)
+                .count();
+            assert_eq!(n, 1, "{arm} at {level}");
+        }
+        let cfg = std::fs::read_to_string(dir.join(format!("runs/{arm}-noise0.4-s0/config.yaml")))
+            .unwrap();
+        assert!(cfg.contains("algo: infadp\n"), "{arm}: {cfg}");
+        for s in settings {
+            assert!(cfg.contains(s), "{arm} lacks {s:?}: {cfg}");
+        }
+        // Only the CAPS arms carry a CAPS block, only the filter arms a filter.
+        assert_eq!(cfg.contains("caps:"), arm.contains("caps"), "{arm}: {cfg}");
+        assert_eq!(
+            cfg.contains("action_filter:"),
+            arm.contains("afilter"),
+            "{arm}: {cfg}"
+        );
+        assert_eq!(
+            cfg.contains("obs_filter:"),
+            arm.contains("ofilter"),
+            "{arm}: {cfg}"
+        );
+    }
+
+    // The front in summary.md is recomputed here from ablation.csv's means (one seed: the row).
+    let summary = std::fs::read_to_string(dir.join("summary.md")).unwrap();
+    for level in ["0", "0.4"] {
+        let at: Vec<(&str, f64, f64)> = rows
+            .iter()
+            .filter(|r| &r[1] == level)
+            .map(|r| (&r[0], r[4].parse().unwrap(), r[3].parse().unwrap()))
+            .collect();
+        let mut front: Vec<&(&str, f64, f64)> = at
+            .iter()
+            .filter(|p| {
+                !at.iter()
+                    .any(|q| q.1 <= p.1 && q.2 >= p.2 && (q.1 < p.1 || q.2 > p.2))
+            })
+            .collect();
+        front.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let names: Vec<&str> = front.iter().map(|p| p.0).collect();
+        let line = format!("- noise {level}: {}\n", names.join(", "));
+        assert!(!names.is_empty());
+        assert!(summary.contains(&line), "expected {line:?} in {summary}");
+    }
+    assert!(dir.join("mpc.csv").is_file());
+    let (w, h) = png_size(&dir.join("frontier.png"));
+    assert!(w == 640 || w == 1280, "one or two panels a row: {w}");
+    assert!(
+        h >= 480 && h % 480 == 0 && h <= 4 * 480,
+        "a row per level at most: {h}"
+    );
+}
+
 #[test]
 fn bad_ablation_requests_fail_cleanly() {
     let tmp = tempfile::tempdir().unwrap();

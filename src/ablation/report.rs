@@ -356,3 +356,96 @@ pub fn missing_md(missing: &[(usize, &Path, Option<std::path::PathBuf>)], total:
     }
     s
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cell(variant: &str, level: f64, tar: f64, fluctuation: f64) -> Cell {
+        Cell {
+            variant: variant.into(),
+            level,
+            tar: (tar, 0.1),
+            fluctuation: (fluctuation, 0.01),
+            n: 5,
+        }
+    }
+
+    /// Each level has its own front: a variant dominated at one level can be on the front at
+    /// another, ties on one axis are broken by the other, and levels keep the grid's order.
+    #[test]
+    fn fronts_are_per_level_and_smoothest_first() {
+        let cells = vec![
+            cell("mlp", 0.2, -3.5, 0.095),
+            cell("caps", 0.2, -3.1, 0.050),
+            cell("filter", 0.2, -3.0, 0.069),
+            cell("smode", 0.2, -4.1, 0.129), // beaten by all three
+            cell("same-fluct", 0.2, -3.2, 0.050), // caps has its fluctuation and a better TAR
+            cell("mlp", 0.0, -1.0, 0.030),
+            cell("caps", 0.0, -1.5, 0.020),
+            cell("filter", 0.0, -1.6, 0.025), // beaten by caps
+            cell("smode", 0.0, -0.9, 0.060),
+        ];
+        let fronts = fronts(&cells);
+        let names: Vec<(f64, Vec<&str>)> = fronts
+            .iter()
+            .map(|(l, f)| (*l, f.iter().map(|c| c.variant.as_str()).collect()))
+            .collect();
+        assert_eq!(
+            names,
+            vec![
+                (0.2, vec!["caps", "filter"]),
+                (0.0, vec!["caps", "mlp", "smode"]),
+            ]
+        );
+        let md = fronts_md(&cells);
+        assert!(md.contains("- noise 0.2: caps, filter\n"), "{md}");
+        assert!(md.contains("- noise 0: caps, mlp, smode\n"), "{md}");
+    }
+
+    /// A variant without a finite mean (every seed diverged) is never on the front.
+    #[test]
+    fn non_finite_cells_stay_off_the_front() {
+        let cells = vec![
+            cell("mlp", 0.1, -2.0, 0.07),
+            cell("nan", 0.1, f64::NAN, 0.01),
+            cell("inf", 0.1, -1.0, f64::INFINITY),
+        ];
+        let f = fronts(&cells);
+        assert_eq!(f.len(), 1);
+        let names: Vec<&str> = f[0].1.iter().map(|c| c.variant.as_str()).collect();
+        assert_eq!(names, ["mlp"]);
+    }
+
+    fn point(x: f64, y: f64) -> Point {
+        Point {
+            label: String::new(),
+            x,
+            y,
+            x_err: 0.0,
+            y_err: 0.0,
+        }
+    }
+
+    /// The zoom keeps the markers within max(1, half the front's worst TAR) below it, and is
+    /// skipped when nothing is left out or only one marker would remain.
+    #[test]
+    fn the_zoom_cuts_only_far_outliers() {
+        let front = [(0.05, -3.0), (0.07, -2.5)];
+        // Floor: -3 - max(1, 1.5) = -4.5; the -30 marker is cut, -4.2 stays.
+        let pts = [
+            point(0.05, -3.0),
+            point(0.07, -2.5),
+            point(0.10, -4.2),
+            point(0.13, -30.0),
+        ];
+        let ((x0, x1), (y0, y1)) = near_front(&pts, &front).expect("an outlier is cut");
+        assert!(x0 < 0.05 && x1 > 0.10 && x1 < 0.13, "{x0} {x1}");
+        assert!(y0 < -4.2 && y0 > -30.0 && y1 > -2.5, "{y0} {y1}");
+        // Nothing far below the front: no zoom.
+        assert!(near_front(&pts[..3], &front).is_none());
+        // Only one marker near the front: no zoom either.
+        let lone = [point(0.05, -3.0), point(0.2, -50.0), point(0.3, -60.0)];
+        assert!(near_front(&lone, &front[..1]).is_none());
+    }
+}
