@@ -3,6 +3,9 @@ what: smoothing
 variants: []
 noise_kind: gaussian
 levels:
+- 0.0
+- 0.05
+- 0.1
 - 0.2
 seeds: 5
 steps: 200000
