@@ -238,7 +238,8 @@ pub struct EvalArgs {
     #[arg(long, default_value = "last")]
     pub checkpoint: String,
     /// Zero the ODE state at every step (SmODE, LTC) instead of carrying it between steps: the
-    /// memoryless policy that the actor updates train. Results go to eval/<noise>-stateless/.
+    /// memoryless policy that zero-state updates train (`actor_state: zero`, `rollout_state:
+    /// zero`). Results go to eval/<noise>-stateless/.
     #[arg(long)]
     pub stateless: bool,
     /// Low-pass filter on the policy's actions at deployment, a_t = β·a_{t−1} + (1−β)·π(o_t),
