@@ -162,7 +162,7 @@ pub fn evaluate(
 }
 
 /// [`evaluate`], or with `carry = false` the recurrent state zeroed before every step: the
-/// memoryless function of the observation that the actor updates train (paper §3.1 zeroes the
+/// memoryless function of the observation that zero-state updates train (paper §3.1 zeroes the
 /// state in training and carries it in sampling). Identical for nets without a state.
 pub fn evaluate_with(
     actor: &dyn Actor,

@@ -111,7 +111,7 @@ pub struct EvalConfig {
     pub interval: u64,
     pub episodes: usize,
     /// SmODE and LTC: also evaluate with the ODE state zeroed at every step (the memoryless
-    /// policy the actor updates train), in progress.csv's `*_stateless` columns. The carried-state
+    /// policy that zero-state updates train), in progress.csv's `*_stateless` columns. The carried-state
     /// evaluation stays the run's TAR and picks the best checkpoint.
     pub stateless: bool,
 }
