@@ -214,7 +214,8 @@ pub struct TrainArgs {
     #[arg(long, value_name = "RUN_DIR")]
     pub resume: Option<PathBuf>,
     /// Save the replay buffer with every checkpoint, so a resumed run is bit-identical to an
-    /// uninterrupted one (costs disk: about 4 bytes per stored number).
+    /// uninterrupted one (costs disk: about 4 bytes per stored number). A resumed run keeps
+    /// saving it when the checkpoint it continues from has one, with or without this flag.
     #[arg(long)]
     pub save_buffer: bool,
 }

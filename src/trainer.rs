@@ -12,7 +12,7 @@
 //! is written after each evaluation and when SIGINT/SIGTERM stops the run. With `--save-buffer`
 //! the replay buffer goes to `checkpoints/replay-<step>.safetensors` first, so the pair is
 //! consistent whenever `last.safetensors` names it. A resumed run ([`Trainer::resume`]) is then
-//! bit-identical to an uninterrupted one.
+//! bit-identical to an uninterrupted one, and goes on saving the buffer with or without the flag.
 //!
 //! [`record`]: the progress.csv rows and the best/last checkpoint files; [`resume`]: the resume
 //! state and the replay-buffer files.
@@ -64,7 +64,8 @@ pub struct TrainOptions {
     pub quiet: bool,
     /// Continue the run in `dir` from its `last.safetensors`.
     pub resume: bool,
-    /// Also save the replay buffer with each checkpoint (and so resume bit for bit).
+    /// Also save the replay buffer with each checkpoint (and so resume bit for bit). A resumed
+    /// run saves it anyway when the checkpoint it continues from has one.
     pub save_buffer: bool,
     /// Set by a signal handler: finish the current step, checkpoint, return
     /// [`Error::Interrupted`].
@@ -167,6 +168,9 @@ pub struct Trainer<'a> {
     state_dim: usize,
     /// Floats of recurrent actor state stored per transition (0: none stored).
     hid_dim: usize,
+    /// Checkpoints save the replay buffer: with `--save-buffer`, and on resume whenever the
+    /// checkpoint resumed from has one, so continuing a run never drops what it kept.
+    save_buffer: bool,
 }
 
 impl<'a> Trainer<'a> {
@@ -237,6 +241,7 @@ impl<'a> Trainer<'a> {
             min_replay: 1,
             state_dim,
             hid_dim,
+            save_buffer: opts.save_buffer,
         })
     }
 
@@ -265,7 +270,10 @@ impl<'a> Trainer<'a> {
             .restore(&s.last_metrics)
             .map_err(|msg| at(Error::Config(msg)))?;
         match &s.replay {
-            Some(meta) => self.restore_replay(meta)?,
+            Some(meta) => {
+                self.restore_replay(meta)?;
+                self.save_buffer = true;
+            }
             None => self.refill_replay(),
         }
         let best = s.best_tar.unwrap_or(f64::NEG_INFINITY);
@@ -446,7 +454,7 @@ impl<'a> Trainer<'a> {
         let t = self.step;
         let mut tensors = self.agent.tensors()?;
         let envs = self.envs.save(&mut tensors);
-        let replay = match self.opts.save_buffer {
+        let replay = match self.save_buffer {
             true => Some(self.save_replay()?),
             false => None,
         };
@@ -465,7 +473,7 @@ impl<'a> Trainer<'a> {
         };
         let json = serde_json::to_string(&state).expect("a resume state serialises");
         let path = self.rec.save_last(t, &tensors, &json)?;
-        let keep = self.opts.save_buffer.then_some(t);
+        let keep = self.save_buffer.then_some(t);
         remove_stale_replays(self.rec.checkpoint_dir(), keep);
         Ok(path)
     }

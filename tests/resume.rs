@@ -374,6 +374,53 @@ fn resume_refuses_changes_and_finished_runs() {
     assert_eq!(steps_column(&cwd.join("runs/r")), vec![200, 400, 600, 800]);
 }
 
+/// A run that saved its buffer keeps saving it when resumed without `--save-buffer`: the resumed
+/// run writes its own step's buffer, drops the older one, and stays bit-identical to an
+/// uninterrupted run.
+#[test]
+fn resume_without_the_flag_keeps_saving_the_buffer() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cwd = tmp.path();
+    let base = [
+        "--env",
+        "lqr",
+        "--net",
+        "mlp",
+        "--set",
+        "eval.interval=200",
+        "--set",
+        "eval.episodes=1",
+        "--save-buffer",
+    ];
+    let run = |name: &str, steps: &str| {
+        let mut a = base.to_vec();
+        a.extend_from_slice(&["--steps", steps]);
+        ok(&smode(&with_name(&a, name), cwd), name);
+    };
+    run("full", "800");
+    run("r", "400");
+    let ckpts = cwd.join("runs/r/checkpoints");
+    assert!(ckpts.join("replay-400.safetensors").is_file());
+    let o = smode(
+        &[
+            "--out", "runs", "--quiet", "train", "--resume", "runs/r", "--steps", "800",
+        ],
+        cwd,
+    );
+    ok(&o, "resume without --save-buffer");
+    assert!(
+        ckpts.join("replay-800.safetensors").is_file(),
+        "the resumed run stopped saving its buffer"
+    );
+    assert!(!ckpts.join("replay-400.safetensors").exists());
+    let full = cwd.join("runs/full");
+    assert_eq!(progress(&cwd.join("runs/r")), progress(&full));
+    assert_eq!(
+        tensors(&ckpts.join("last.safetensors")),
+        tensors(&full.join("checkpoints/last.safetensors"))
+    );
+}
+
 /// SmODE runs log a stateless evaluation beside the carried one; a run whose progress.csv was
 /// written before those columns existed resumes in its own layout instead of being refused.
 #[test]
