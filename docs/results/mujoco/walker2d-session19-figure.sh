@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# How the session-19 files of docs/results/mujoco.md were made: copies of the seed-1 λ = 1e-3
+# runs' progress.csv and config (resumed from 260k, session 18; the CSVs now run to 300k), of the eval.csv/episodes.csv of
+# every checkpoint's `smode eval --noise 0|0.1 --episodes 10` (kept by the run's watcher as
+# $W/evals/<run>/<step>/), then two `smode plot` figures: the four λ = 1e-3 runs carried-only
+# (seed 0 from session 16's committed CSVs), and seed 1's two runs with their stateless curves.
+# (noise 0 and, from 220k, noise 0.1). SMODE: the binary (default target/release/smode).
+# W: the directory holding runs/ and evals/ (default: the repository root); run from the root.
+set -euo pipefail
+W="$(cd "${W:-.}" && pwd)"; D="$PWD/docs/results/mujoco"; smode="$(realpath "${SMODE:-target/release/smode}")"
+for p in stored zero; do
+  n=walker2d-smode-lam1e-3-$p-s1
+  cp $W/runs/$n/progress.csv $D/$n.csv
+  cp $W/runs/$n/config.yaml $D/$n.config.yaml
+  for e in $W/evals/$n/*/; do
+    s=$(basename $e); mkdir -p $D/walker2d-smode-lam1e-3-evals-s1/$p/$s
+    cp $e/eval.csv $e/episodes.csv $D/walker2d-smode-lam1e-3-evals-s1/$p/$s/
+  done
+done
+t=$(mktemp -d); trap 'rm -rf "$t"' EXIT; cd $t
+for p in stored zero; do
+  mkdir -p "$p state, seed 0" "$p state, seed 1" "$p state"
+  cp $D/walker2d-smode-lam1e-3-$p-s0-partial.csv "$p state, seed 0/progress.csv"
+  cp $D/walker2d-smode-lam1e-3-$p-s1.csv "$p state, seed 1/progress.csv"
+  cp $D/walker2d-smode-lam1e-3-$p-s1.csv "$p state/progress.csv"
+done
+"$smode" plot --carried-only --out $D/walker2d-smode-lam1e-3-2seeds-s1-300k.png \
+  --run "stored state, seed 0" --run "stored state, seed 1" \
+  --run "zero state, seed 0" --run "zero state, seed 1"
+"$smode" plot --out $D/walker2d-smode-lam1e-3-s1-300k-carried-vs-stateless.png \
+  --run "stored state" --run "zero state"
