@@ -3,8 +3,10 @@
 use candle_core::{DType, Device, Tensor, Var};
 use rand::{Rng, SeedableRng};
 use smode::nets::kernels::{
-    gelu, reversal_drive, reversal_drive_reference, synaptic_drive, synaptic_drive_reference,
+    gelu, gelu_derivative, reversal_drive, reversal_drive_reference, synaptic_drive,
+    synaptic_drive_reference,
 };
+use smode::nets::layers::Activation;
 
 fn rand_t(rng: &mut rand_chacha::ChaCha12Rng, shape: &[usize], lo: f32, hi: f32) -> Tensor {
     let n: usize = shape.iter().product();
@@ -74,6 +76,106 @@ fn synaptic_drive_rejects_mismatched_shapes() {
     let x = Tensor::zeros((2, 3), DType::F32, &Device::Cpu).unwrap();
     let p = Tensor::zeros((3, 4, 2), DType::F32, &Device::Cpu).unwrap();
     assert!(synaptic_drive(&x, &p).is_err());
+}
+
+/// Values and gradients of `x ↦ Σ mix·f(x)` for the fused GELU derivative and its candle-op
+/// form (`Activation::derivative_plain`).
+fn gelu_derivative_pair(x: &Var, mix: &Tensor) -> [(Tensor, Tensor); 2] {
+    let fused = gelu_derivative(x.as_tensor()).unwrap();
+    let plain = Activation::Gelu.derivative_plain(x.as_tensor()).unwrap();
+    let g = |y: &Tensor| {
+        (y * mix)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .backward()
+            .unwrap()
+            .get(x.as_tensor())
+            .unwrap()
+            .clone()
+    };
+    let (gf, gp) = (g(&fused), g(&plain));
+    [(fused, plain), (gf, gp)]
+}
+
+#[test]
+fn gelu_derivative_matches_its_candle_op_form_f32() {
+    let mut rng = rand_chacha::ChaCha12Rng::seed_from_u64(9);
+    let sweep: Vec<f32> = (-2000..=2000).map(|i| i as f32 * 0.006).collect();
+    let mut inputs = vec![Tensor::from_vec(sweep, (4001,), &Device::Cpu).unwrap()];
+    for shape in [&[1usize, 1][..], &[3, 7], &[256, 1, 64], &[256, 64]] {
+        inputs.push((rand_t(&mut rng, shape, -6.0, 6.0) * 1.5).unwrap());
+    }
+    inputs.push(
+        Tensor::new(
+            &[
+                -1e4f32, -90.0, -20.0, -9.0, 0.0, 1e-30, 9.0, 20.0, 90.0, 1e4,
+            ],
+            &Device::Cpu,
+        )
+        .unwrap(),
+    );
+    for x in inputs {
+        let mix = rand_t(&mut rng, x.dims(), -1.0, 1.0);
+        let x = Var::from_tensor(&x).unwrap();
+        let [(vf, vp), (gf, gp)] = gelu_derivative_pair(&x, &mix);
+        assert_eq!(vf.dtype(), DType::F32);
+        assert_eq!(vf.dims(), vp.dims());
+        close(&vf, &vp, "gelu' value");
+        close(&gf, &gp, "gelu'' (grad)");
+    }
+}
+
+#[test]
+fn gelu_derivative_f64_matches_and_its_grad_is_the_finite_difference() {
+    let mut rng = rand_chacha::ChaCha12Rng::seed_from_u64(10);
+    let x = rand_t(&mut rng, &[4, 11], -5.0, 5.0)
+        .to_dtype(DType::F64)
+        .unwrap();
+    let mix = rand_t(&mut rng, &[4, 11], -1.0, 1.0)
+        .to_dtype(DType::F64)
+        .unwrap();
+    let xv = Var::from_tensor(&x).unwrap();
+    let [(vf, vp), (gf, gp)] = gelu_derivative_pair(&xv, &mix);
+    for (a, b, what) in [(&vf, &vp, "value"), (&gf, &gp, "grad")] {
+        let d = (a - b)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f64>()
+            .unwrap();
+        assert!(
+            d < 1e-12,
+            "f64 gelu' {what} differs from the candle-op form by {d}"
+        );
+    }
+    // The backward is σ''(x) = φ(x)(2 − x²): central differences of the fused forward itself.
+    let xs = x.flatten_all().unwrap().to_vec1::<f64>().unwrap();
+    let m = mix.flatten_all().unwrap().to_vec1::<f64>().unwrap();
+    let g = gf.flatten_all().unwrap().to_vec1::<f64>().unwrap();
+    let h = 1e-5;
+    for (i, &xi) in xs.iter().enumerate() {
+        let at = |v: f64| {
+            let t = Tensor::new(&[v], &Device::Cpu).unwrap();
+            gelu_derivative(&t).unwrap().to_vec1::<f64>().unwrap()[0]
+        };
+        let fd = m[i] * (at(xi + h) - at(xi - h)) / (2.0 * h);
+        assert!(
+            (fd - g[i]).abs() < 1e-7,
+            "x = {xi}: backward {} vs finite difference {fd}",
+            g[i]
+        );
+    }
+    // A transposed (non-contiguous) input gives the transposed result.
+    let t = rand_t(&mut rng, &[6, 4], -3.0, 3.0).t().unwrap();
+    assert!(!t.is_contiguous());
+    close(
+        &gelu_derivative(&t).unwrap(),
+        &Activation::Gelu.derivative_plain(&t).unwrap(),
+        "strided gelu'",
+    );
 }
 
 /// Values and gradients of `x ↦ Σ mix·f(x)` for the fused GELU and candle's `gelu_erf`.

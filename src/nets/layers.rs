@@ -1,7 +1,7 @@
 //! Building blocks shared by the actors: PyTorch-initialised linear layers, activations,
 //! an MLP trunk, and a spectrally normalised linear layer.
 
-use candle_core::{D, Module, Tensor, Var};
+use candle_core::{D, DType, Module, Tensor, Var};
 use candle_nn::{Init, VarBuilder};
 use serde::{Deserialize, Serialize};
 
@@ -71,8 +71,20 @@ impl Activation {
         }
     }
 
-    /// σ'(z) written with ordinary ops, for the forward-mode Jacobian of LipsNet.
+    /// σ'(z), differentiable, for the forward-mode Jacobian of LipsNet: GELU's through the fused
+    /// op on the CPU, the rest (and GELU on the plain path) with ordinary ops.
     pub fn derivative(&self, z: &Tensor) -> candle_core::Result<Tensor> {
+        let fusable = z.device().is_cpu() && matches!(z.dtype(), DType::F32 | DType::F64);
+        match self {
+            Activation::Gelu if fusable && super::kernels::fused_enabled() => {
+                super::kernels::gelu_derivative(z)
+            }
+            _ => self.derivative_plain(z),
+        }
+    }
+
+    /// σ'(z) with plain candle ops (the reference the fused GELU derivative is tested against).
+    pub fn derivative_plain(&self, z: &Tensor) -> candle_core::Result<Tensor> {
         match self {
             Activation::Relu => z.gt(0.0)?.to_dtype(z.dtype()),
             Activation::Tanh => 1.0 - z.tanh()?.sqr()?,

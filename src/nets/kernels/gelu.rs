@@ -6,6 +6,11 @@
 //!
 //! y = x·Φ(x) is GELU's definition (Hendrycks & Gimpel, 2016); here it is `Activation::Gelu`,
 //! used in the MLP trunks, critics and input modules (docs/networks.md).
+//!
+//! `gelu_derivative`: σ′(x) = Φ(x) + x·φ(x) as a differentiable op of its own, with
+//! σ″(x) = φ(x)·(2 − x²) as its backward. LipsNet's Jacobian J = W_L·D_{L−1}···D_1·W_1 holds
+//! D_k = diag(σ′(z_k)) and is differentiated through (src/nets/lipsnet.rs); written with candle
+//! ops σ′ is ten ops forward and about twenty backward, scalar libm `erf` and `exp` among them.
 
 use candle_core::{CpuStorage, CustomOp1, CustomOp2, DType, Layout, Result, Shape, Tensor};
 
@@ -53,6 +58,26 @@ multiversion! {
     }
 }
 
+multiversion! {
+    /// d = Φ(x) + x·φ(x)
+    pub(super) fn gelu_deriv_fwd_f32(x: &[f32], d: &mut [f32]) {
+        for (o, &v) in d.iter_mut().zip(x) {
+            let (cdf, pdf) = normal_cdf_pdf_f32(v);
+            *o = cdf + v * pdf;
+        }
+    }
+}
+
+multiversion! {
+    /// dx = g·φ(x)·(2 − x²), the derivative of Φ(x) + x·φ(x) (φ′(x) = −x·φ(x))
+    pub(super) fn gelu_deriv_bwd_f32(x: &[f32], g: &[f32], dx: &mut [f32]) {
+        for ((o, &v), &gv) in dx.iter_mut().zip(x).zip(g) {
+            let pdf = normal_cdf_pdf_f32(v).1;
+            *o = gv * pdf * (2.0 - v * v);
+        }
+    }
+}
+
 // f64 (gradient checks): exact libm erf, no approximation, so finite differences see the same
 // function the backward differentiates.
 pub(super) fn normal_cdf_pdf_f64(x: f64) -> (f64, f64) {
@@ -70,8 +95,20 @@ pub fn gelu(x: &Tensor) -> Result<Tensor> {
     }
 }
 
+/// GELU's derivative Φ(x) + x·φ(x) as one fused op whose backward is σ″(x) = φ(x)·(2 − x²);
+/// same values as the candle-op form of `Activation::derivative` (to ~2e-7 in f32). Other
+/// dtypes and devices get an error, as the caller falls back to candle ops for them.
+pub fn gelu_derivative(x: &Tensor) -> Result<Tensor> {
+    match x.dtype() {
+        DType::F32 | DType::F64 if x.device().is_cpu() => x.contiguous()?.apply_op1(GeluDeriv),
+        dt => candle_core::bail!("gelu_derivative: f32 or f64 on the CPU only (got {dt:?})"),
+    }
+}
+
 struct Gelu;
 struct GeluGrad;
+struct GeluDeriv;
+struct GeluDerivGrad;
 
 impl CustomOp1 for Gelu {
     fn name(&self) -> &'static str {
@@ -137,6 +174,90 @@ impl CustomOp2 for GeluGrad {
                 )
             }
             _ => candle_core::bail!("gelu: f32 or f64 of one dtype"),
+        };
+        Ok((out, l1.shape().clone()))
+    }
+}
+
+/// One contiguous f32 or f64 slice mapped elementwise, `f32`/`f64` giving the two loops.
+fn map1(
+    s: &CpuStorage,
+    l: &Layout,
+    what: &str,
+    f32: impl Fn(&[f32], &mut [f32]),
+    f64: impl Fn(f64) -> f64,
+) -> Result<CpuStorage> {
+    Ok(match s {
+        CpuStorage::F32(x) => {
+            let x = contiguous(x, l, what)?;
+            let mut y = vec![0f32; x.len()];
+            f32(x, &mut y);
+            CpuStorage::F32(y)
+        }
+        CpuStorage::F64(x) => {
+            CpuStorage::F64(contiguous(x, l, what)?.iter().map(|&v| f64(v)).collect())
+        }
+        _ => candle_core::bail!("{what}: f32 or f64 only"),
+    })
+}
+
+impl CustomOp1 for GeluDeriv {
+    fn name(&self) -> &'static str {
+        "gelu-derivative-fused"
+    }
+
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
+        let out = map1(s, l, "gelu_derivative", gelu_deriv_fwd_f32, |v| {
+            let (cdf, pdf) = normal_cdf_pdf_f64(v);
+            cdf + v * pdf
+        })?;
+        Ok((out, l.shape().clone()))
+    }
+
+    fn bwd(&self, arg: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {
+        Ok(Some(
+            arg.apply_op2_no_bwd(&grad.contiguous()?, &GeluDerivGrad)?,
+        ))
+    }
+}
+
+impl CustomOp2 for GeluDerivGrad {
+    fn name(&self) -> &'static str {
+        "gelu-derivative-fused-grad"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        if l1.shape() != l2.shape() {
+            candle_core::bail!(
+                "gelu_derivative grad: shapes {:?} and {:?}",
+                l1.shape(),
+                l2.shape()
+            );
+        }
+        let what = "gelu_derivative grad";
+        let out = match (s1, s2) {
+            (CpuStorage::F32(x), CpuStorage::F32(g)) => {
+                let (x, g) = (contiguous(x, l1, what)?, contiguous(g, l2, what)?);
+                let mut dx = vec![0f32; x.len()];
+                gelu_deriv_bwd_f32(x, g, &mut dx);
+                CpuStorage::F32(dx)
+            }
+            (CpuStorage::F64(x), CpuStorage::F64(g)) => {
+                let (x, g) = (contiguous(x, l1, what)?, contiguous(g, l2, what)?);
+                CpuStorage::F64(
+                    x.iter()
+                        .zip(g)
+                        .map(|(&v, &gv)| gv * normal_cdf_pdf_f64(v).1 * (2.0 - v * v))
+                        .collect(),
+                )
+            }
+            _ => candle_core::bail!("{what}: f32 or f64 of one dtype"),
         };
         Ok((out, l1.shape().clone()))
     }

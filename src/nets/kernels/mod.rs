@@ -5,7 +5,8 @@
 //!
 //! - `synaptic_drive`: the sigmoid-synapse drive S of the SmODE/LTC neuron (SmODE eq. 12/15);
 //! - `adam`: one Adam step per parameter in a single pass, bit-identical to the plain ops;
-//! - `gelu`: the exact (erf) GELU and its derivative;
+//! - `gelu`: the exact (erf) GELU with its backward, and its derivative σ′ as an op of its own
+//!   (LipsNet's Jacobian);
 //! - `linear`: stacked dense layers σ(x·W + b) (the twin critics) in one op each way, with only
 //!   the gradients the graph uses;
 //! - `smode_ode`: SmODE's whole ODE module (eq. 15 with the eq. 16 sums) as one op, with its
@@ -27,7 +28,7 @@ mod smode_ode_fwd;
 mod synaptic_drive;
 
 pub use adam::{AdamConsts, adam_step};
-pub use gelu::gelu;
+pub use gelu::{gelu, gelu_derivative};
 pub use linear::{LinearAct, dense, stacked_linear};
 pub use reversal_drive::{reversal_drive, reversal_drive_reference};
 pub use shared::{compute_threads, fused_enabled, set_compute_threads};
