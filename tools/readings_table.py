@@ -1,12 +1,15 @@
 #!/usr/bin/env python3
 """Summarise the SmODE-readings runs (docs/results/smode-readings.md) from their eval.csv files.
 
-Usage: readings_table.py RUNS_DIR [OUT_CSV] [--seeds 0,1] [--only name,name]
+Usage: readings_table.py RUNS_DIR [OUT_CSV] [--seeds 0,1] [--only name,name] [--per-run RUNS_CSV]
 Each run directory is named <setting>-s<seed>; its eval/gaussian-0.2/eval.csv is the carried
 evaluation (with the filter diagnostics for SmODE/LTC). Prints one markdown row per setting:
 mean TAR and fluctuation over seeds, per-seed values, stateless TAR, carried/stateless
 fluctuation, the layers' retention and time constants, and the fluctuation relative to the MLP
 trained under the same INFADP rollout-noise protocol.
+--per-run writes one row per run instead of per setting: its TAR and fluctuation, the
+fluctuation divided by the same seed's MLP under the same protocol, the stateless TAR, carried ÷
+stateless fluctuation and each layer's time constant, to relate smoothness and memory run by run.
 """
 import csv
 import math
@@ -17,7 +20,7 @@ from collections import defaultdict
 
 args = [a for a in sys.argv[1:]]
 opts = {}
-for flag in ("--seeds", "--only"):
+for flag in ("--seeds", "--only", "--per-run"):
     if flag in args:
         i = args.index(flag)
         opts[flag] = args[i + 1].split(",")
@@ -83,3 +86,13 @@ if out_csv:
         w = csv.writer(f)
         w.writerow(["setting", "seeds", "tar_mean", "fluctuation_mean", "fluct_over_mlp_same_protocol", "tar_stateless", "carried_over_stateless", "retention_l1", "retention_l2", "retention_l3", "tau_l1", "tau_l2", "tau_l3"])
         w.writerows(out)
+if "--per-run" in opts:
+    with open(opts["--per-run"][0], "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["setting", "seed", "tar", "fluctuation", "fluct_over_mlp_same_seed", "tar_stateless", "carried_over_stateless", "tau_l1", "tau_l2", "tau_l3"])
+        for setting, by_seed in sorted(rows.items()):
+            ref = rows.get(mlp_ref(setting), {})
+            for s, r in sorted(by_seed.items()):
+                nan = float("nan")
+                over = r["fluctuation_mean"] / ref[s]["fluctuation_mean"] if s in ref and not setting.startswith("mlp") else nan
+                w.writerow([setting, s, r["tar_mean"], r["fluctuation_mean"], over, r.get("tar_stateless_mean", nan), r.get("fluctuation_carried_over_stateless", nan)] + [r.get(f"tau_steps_l{l}", nan) for l in (1, 2, 3)])
