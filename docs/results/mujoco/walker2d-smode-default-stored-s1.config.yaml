@@ -2,7 +2,7 @@ env: walker2d
 net: smode
 algo: dsac
 seed: 1
-steps: 200000
+steps: 300000
 num_envs: 1
 noise:
   kind: gaussian
