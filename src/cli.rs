@@ -162,6 +162,12 @@ pub struct FluctuationArgs {
     /// Also trace every run through an observation low-pass filter with this β in [0, 1).
     #[arg(long, value_name = "BETA", allow_negative_numbers = true)]
     pub obs_filter: Option<f64>,
+    /// Also measure each run's noise response over K lags: how the action k = 0..K steps later
+    /// moves with one perturbed observation, and the jitter factor (1 for a memoryless policy,
+    /// below 1 when its memory filters; docs/metrics.md). Writes noise-response.csv and
+    /// noise-response-summary.csv beside the trace.
+    #[arg(long, value_name = "K")]
+    pub response_lags: Option<usize>,
 }
 
 #[derive(Args, Debug)]

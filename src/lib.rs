@@ -20,6 +20,7 @@ pub mod optim;
 pub mod params;
 pub mod plot;
 pub mod progress;
+pub mod response;
 pub mod riccati;
 pub mod rundir;
 pub mod scenario;

@@ -127,10 +127,25 @@ impl<'a> Policy<'a> {
             .squeeze(0)?
             .to_dtype(DType::F64)?
             .to_vec1::<f64>()?;
-        Ok(match self.actor.head() {
-            Head::Deterministic => p,
-            Head::Gaussian => p[..p.len() / 2].iter().map(|m| m.tanh()).collect(),
-        })
+        Ok(head_action(self.actor.head(), &p))
+    }
+
+    /// The observation filter and the action filter, memories included (None: no filter),
+    /// for rolling copies of this policy side by side.
+    pub fn filters(&self) -> (Option<&LowPass>, Option<&LowPass>) {
+        (self.obs_filter.as_ref(), self.act_filter.as_ref())
+    }
+}
+
+/// The deterministic action for one row of an actor's output: the output itself, or tanh of
+/// the mean for Gaussian heads.
+pub fn head_action(head: Head, params: &[f64]) -> Vec<f64> {
+    match head {
+        Head::Deterministic => params.to_vec(),
+        Head::Gaussian => params[..params.len() / 2]
+            .iter()
+            .map(|m| m.tanh())
+            .collect(),
     }
 }
 

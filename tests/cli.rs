@@ -548,6 +548,52 @@ fn deployment_filters_are_checked_and_get_their_own_folder() {
     assert_eq!(rows[0]["obs_filter_beta"], "");
 }
 
+/// `smode fluctuation --response-lags K`: a K out of range or longer than the episodes is one
+/// line; a valid one writes the noise response beside each trace, and an action filter of β
+/// turns the MLP's jitter factor of 1 into the first-order filter's (1 − β)²/(1 + β).
+#[test]
+fn noise_response_is_checked_and_written_beside_the_trace() {
+    let (_tmp, trained_dir) = short_trained();
+    let t = scratch();
+    let dir = t.path().join("runs/response");
+    std::fs::create_dir_all(dir.join("checkpoints")).unwrap();
+    for f in ["config.yaml", "checkpoints/last.safetensors"] {
+        std::fs::copy(trained_dir.join(f), dir.join(f)).unwrap();
+    }
+    let d = "runs/response";
+    let base = ["fluctuation", "--run", d, "--episodes", "2", "--response-lags"];
+    for k in ["0", "1001"] {
+        let args: Vec<&str> = base.iter().copied().chain([k]).collect();
+        fails(&args, t.path(), "--response-lags must be between 1 and 1000");
+    }
+    let args: Vec<&str> = base.iter().copied().chain(["1000"]).collect();
+    fails(&args, t.path(), "give a smaller K");
+    let args: Vec<&str> = base
+        .iter()
+        .copied()
+        .chain(["30", "--action-filter", "0.5"])
+        .collect();
+    let o = smode(&args, t.path());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let factor = |leaf: &str| {
+        let folder = dir.join("fluctuation").join(leaf);
+        let lags = read_csv(&folder.join("noise-response.csv"));
+        assert_eq!(lags.len(), 31, "{leaf}: lags 0..=30");
+        let rows = read_csv(&folder.join("noise-response-summary.csv"));
+        assert!(f(&rows[0], "samples") > 0.0);
+        f(&rows[0], "jitter_factor")
+    };
+    assert!((factor("gaussian-0") - 1.0).abs() < 1e-9);
+    let want = 0.25 / 1.5;
+    let got = factor("gaussian-0-afilter0.5");
+    assert!((got - want).abs() < 1e-3, "{got} vs {want}");
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("noise response: gain"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+}
+
 #[test]
 fn mismatched_or_damaged_checkpoints_are_reported() {
     let (_tmp, trained_dir) = short_trained();

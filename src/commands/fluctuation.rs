@@ -6,6 +6,8 @@ use smode::envs::{Env, Model};
 use smode::fluctuation::{Trace, figure, trace, trace_controller};
 use smode::lowpass::DeployFilters;
 use smode::plot::Series;
+use smode::response::{NoiseResponse, RESPONSE_STRIDE, noise_response};
+use smode::rundir::write_atomic;
 use smode::trained::{TrainedRun, load_run};
 
 use crate::cli::{Cli, FluctuationArgs};
@@ -67,6 +69,11 @@ fn check_args(a: &FluctuationArgs) -> Result<()> {
             "--episodes must be between 1 and 100000 (got {})",
             a.episodes
         );
+    }
+    if let Some(k) = a.response_lags {
+        if k == 0 || k > 1000 {
+            bail!("--response-lags must be between 1 and 1000 steps (got {k})");
+        }
     }
     if !(a.cutoff.is_finite() && a.cutoff > 0.0 && a.cutoff < 0.5) {
         bail!(
@@ -133,6 +140,7 @@ fn trace_run(
         );
     }
     let seed = cli.seed.unwrap_or(sc.seed);
+    let sensor_dims = env.obs_dim() - env.clean_obs_tail();
     let tr = trace(
         run.actor.as_ref(),
         env,
@@ -143,9 +151,20 @@ fn trace_run(
         a.cutoff,
         filters,
     )?;
+    let response = match a.response_lags {
+        Some(lags) => Some(response(run, &tr, filters, sensor_dims, lags)?),
+        None => None,
+    };
     let leaf = format!("{}-{}{}", noise.kind, noise.level, filters.suffix());
     let dir = run.dir.join("fluctuation").join(leaf);
     tr.write(&dir)?;
+    if let Some(r) = &response {
+        write_atomic(&dir.join("noise-response.csv"), r.lags_csv().as_bytes())?;
+        write_atomic(
+            &dir.join("noise-response-summary.csv"),
+            r.summary_csv().as_bytes(),
+        )?;
+    }
     print_summary(
         &format!(
             "{}  {} noise {}",
@@ -170,8 +189,38 @@ fn trace_run(
         println!("  retention per step: {d}");
         action_label.push_str(&format!(" [{d}]"));
     }
+    if let Some(r) = &response {
+        println!("  noise response: {}", r.describe());
+    }
     let (action, state) = tr.first_episode(action_label, label, state_index);
     Ok((dir, action, state))
+}
+
+/// The noise response of `run`'s policy behind `filters` along the traced episodes.
+fn response(
+    run: &TrainedRun,
+    tr: &Trace,
+    filters: &DeployFilters,
+    sensor_dims: usize,
+    lags: usize,
+) -> Result<NoiseResponse> {
+    let mut episodes: Vec<Vec<Vec<f64>>> = Vec::new();
+    for row in &tr.rows {
+        while row.episode >= episodes.len() {
+            episodes.push(Vec::new());
+        }
+        episodes[row.episode].push(row.obs.clone());
+    }
+    let r = noise_response(run.actor.as_ref(), filters, &episodes, sensor_dims, lags)?;
+    if r.samples == 0 {
+        let longest = episodes.iter().map(|e| e.len()).max().unwrap_or(0);
+        bail!(
+            "--response-lags {lags}: no episode of {} runs {} steps past step {RESPONSE_STRIDE} (the longest has {longest}); give a smaller K",
+            run.dir.display(),
+            lags + RESPONSE_STRIDE + 1
+        );
+    }
+    Ok(r)
 }
 
 /// ", action filter β 0.5" and the like, for the legend.
