@@ -101,7 +101,11 @@ fn impulse_response(
             let mut x = o.clone();
             if k == 0 {
                 // Copy 2j reads o_j + ε, copy 2j + 1 reads o_j − ε.
-                x[c / 2] += if c % 2 == 0 { RESPONSE_EPS } else { -RESPONSE_EPS };
+                x[c / 2] += if c % 2 == 0 {
+                    RESPONSE_EPS
+                } else {
+                    -RESPONSE_EPS
+                };
             }
             let x = match f {
                 Some(f) => f.apply(&x),
@@ -244,8 +248,8 @@ impl NoiseResponse {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::nets::mlp::{MlpActor, MlpConfig};
     use crate::nets::Head;
+    use crate::nets::mlp::{MlpActor, MlpConfig};
     use crate::params::seeded_var_builder;
     use candle_nn::VarMap;
 
@@ -281,7 +285,11 @@ mod tests {
         let r = noise_response(&net, &DeployFilters::default(), &episodes(4), 4, 6).unwrap();
         // Steps 5, 10 and 15 of each 23-step episode have 6 steps after them.
         assert_eq!(r.samples, 6);
-        assert!(r.energy[0] > 1e-4, "the MLP answers its input: {:?}", r.energy);
+        assert!(
+            r.energy[0] > 1e-4,
+            "the MLP answers its input: {:?}",
+            r.energy
+        );
         assert!(r.energy[1..].iter().all(|&e| e == 0.0), "{:?}", r.energy);
         assert!((r.jitter_factor - 1.0).abs() < 1e-12, "{}", r.jitter_factor);
         assert!((r.instant_gain - r.sustained_gain).abs() < 1e-12);
@@ -309,14 +317,20 @@ mod tests {
         let lag0 = r.energy[0] / bare.energy[0];
         assert!((lag0 - (1.0 - beta) * (1.0 - beta)).abs() < 1e-9, "{lag0}");
         // h_k = (1 − β)β^k: F = Σ_{k=0}^{K+1} (h_k − h_{k−1})² / (2 (Σ_k h_k)²).
-        let h: Vec<f64> = (0..=lags).map(|k| (1.0 - beta) * beta.powi(k as i32)).collect();
+        let h: Vec<f64> = (0..=lags)
+            .map(|k| (1.0 - beta) * beta.powi(k as i32))
+            .collect();
         let mut num = h[0] * h[0] + h[lags] * h[lags];
         for k in 1..=lags {
             num += (h[k] - h[k - 1]).powi(2);
         }
         let sum: f64 = h.iter().sum();
         let want = num / (2.0 * sum * sum);
-        assert!((r.jitter_factor - want).abs() < 1e-9, "{} vs {want}", r.jitter_factor);
+        assert!(
+            (r.jitter_factor - want).abs() < 1e-9,
+            "{} vs {want}",
+            r.jitter_factor
+        );
         // Untruncated, the factor tends to (1 − β)²/(1 + β).
         assert!((want - (1.0 - beta).powi(2) / (1.0 + beta)).abs() < 0.02);
     }

@@ -561,10 +561,21 @@ fn noise_response_is_checked_and_written_beside_the_trace() {
         std::fs::copy(trained_dir.join(f), dir.join(f)).unwrap();
     }
     let d = "runs/response";
-    let base = ["fluctuation", "--run", d, "--episodes", "2", "--response-lags"];
+    let base = [
+        "fluctuation",
+        "--run",
+        d,
+        "--episodes",
+        "2",
+        "--response-lags",
+    ];
     for k in ["0", "1001"] {
         let args: Vec<&str> = base.iter().copied().chain([k]).collect();
-        fails(&args, t.path(), "--response-lags must be between 1 and 1000");
+        fails(
+            &args,
+            t.path(),
+            "--response-lags must be between 1 and 1000",
+        );
     }
     let args: Vec<&str> = base.iter().copied().chain(["1000"]).collect();
     fails(&args, t.path(), "give a smaller K");
