@@ -70,10 +70,8 @@ fn check_args(a: &FluctuationArgs) -> Result<()> {
             a.episodes
         );
     }
-    if let Some(k) = a.response_lags {
-        if k == 0 || k > 1000 {
-            bail!("--response-lags must be between 1 and 1000 steps (got {k})");
-        }
+    if let Some(k) = a.response_lags.filter(|&k| k == 0 || k > 1000) {
+        bail!("--response-lags must be between 1 and 1000 steps (got {k})");
     }
     if !(a.cutoff.is_finite() && a.cutoff > 0.0 && a.cutoff < 0.5) {
         bail!(
