@@ -168,6 +168,11 @@ pub struct FluctuationArgs {
     /// noise-response-summary.csv beside the trace.
     #[arg(long, value_name = "K")]
     pub response_lags: Option<usize>,
+    /// With --response-lags: also the closed-loop response, each perturbed copy of the policy
+    /// driving its own copy of the task, so the plant's feedback is in it (docs/metrics.md).
+    /// Writes closed-loop-response.csv and closed-loop-response-summary.csv beside the trace.
+    #[arg(long, requires = "response_lags")]
+    pub closed_loop: bool,
 }
 
 #[derive(Args, Debug)]

@@ -17,6 +17,7 @@ use crate::metrics::{Policy, fluctuation, mean_std};
 use crate::nets::Actor;
 use crate::nets::retention::{LayerRetention, RetentionMeter};
 use crate::plot::{Panel, Series, save_png};
+use crate::response::ClosedLoopMeter;
 use crate::rundir::write_atomic;
 use crate::{Error, Result};
 use candle_core::{Device, Tensor};
@@ -67,7 +68,8 @@ pub fn high_frequency_share(x: &[f64], cutoff: f64) -> f64 {
 
 /// Roll `actor` for `episodes` episodes under `noise` (then the run's training-mode
 /// observation filter of β `obs_filter`, if it has one), through the deployment `filters`,
-/// recording every step (the action recorded is the one the task receives).
+/// recording every step (the action recorded is the one the task receives). With
+/// `closed_loop`, the meter measures the closed-loop noise response along these episodes.
 #[allow(clippy::too_many_arguments)]
 pub fn trace(
     actor: &dyn Actor,
@@ -78,13 +80,17 @@ pub fn trace(
     seed: u64,
     cutoff: f64,
     filters: &DeployFilters,
+    mut closed_loop: Option<&mut ClosedLoopMeter>,
 ) -> Result<Trace> {
     let mut policy = Policy::with_filters(actor, filters);
     let mut meter = RetentionMeter::for_actor(actor);
     let env = noisy_env(env, noise, seed).with_obs_filter(obs_filter);
-    let mut tr = trace_with(env, episodes, seed, cutoff, &mut |obs, _, start| {
-        if start {
+    let mut tr = trace_with(env, episodes, seed, cutoff, &mut |obs, _, t, env| {
+        if t == 0 {
             policy.reset();
+        }
+        if let Some(m) = closed_loop.as_deref_mut() {
+            m.measure(&policy, env, obs, t)?;
         }
         if !meter.is_empty() {
             let input = policy.actor_input(obs);
@@ -117,8 +123,8 @@ pub fn trace_controller(
         episodes,
         seed,
         cutoff,
-        &mut |obs, state, start| {
-            if start {
+        &mut |obs, state, t, _| {
+            if t == 0 {
                 ctrl.reset();
             }
             ctrl.act(state, obs)
@@ -132,13 +138,17 @@ fn noisy_env(env: Box<dyn Env>, noise: NoiseSpec, seed: u64) -> NoisyEnv {
     NoisyEnv::new(env, noise, noise_seed)
 }
 
-/// The shared loop: `act(observation, true state, episode start)` gives each action.
+/// What [`trace_with`] asks for each action: `act(observation, true state, step t of the
+/// episode, the task)`.
+type StepFn<'a> = dyn FnMut(&[f64], &[f64], usize, &NoisyEnv) -> Result<Vec<f64>> + 'a;
+
+/// The shared loop: [`StepFn`] gives each action.
 fn trace_with(
     mut env: NoisyEnv,
     episodes: usize,
     seed: u64,
     cutoff: f64,
-    act: &mut dyn FnMut(&[f64], &[f64], bool) -> Result<Vec<f64>>,
+    act: &mut StepFn,
 ) -> Result<Trace> {
     let mut rng =
         ChaCha12Rng::seed_from_u64(crate::params::sub_seed(seed, crate::params::SEED_EVAL_ENV));
@@ -150,7 +160,7 @@ fn trace_with(
         let mut ret = 0.0;
         for t in 0..env.inner.max_steps() {
             let state = env.inner.true_state();
-            let a = act(&obs, &state, t == 0)?;
+            let a = act(&obs, &state, t, &env)?;
             let st = env.step(&a)?;
             // The trace holds the action the task applied (after a training-mode filter).
             let a = env.last_applied_action().unwrap_or(a);

@@ -22,10 +22,11 @@
 
 use candle_core::{DType, Device, Tensor};
 
-use crate::Result;
+use crate::envs::{Env, NoisyEnv};
 use crate::lowpass::{DeployFilters, LowPass};
 use crate::metrics::{Policy, head_action};
 use crate::nets::Actor;
+use crate::{Error, Result};
 
 /// Central-difference step, in observation units.
 pub const RESPONSE_EPS: f64 = 1e-2;
@@ -68,7 +69,8 @@ pub fn noise_response(
         let mut policy = Policy::with_filters(actor, filters);
         policy.reset();
         for t in 0..obs.len() {
-            if t > 0 && t % RESPONSE_STRIDE == 0 && t + lags < obs.len() && sensor_dims > 0 {
+            if t > 0 && t.is_multiple_of(RESPONSE_STRIDE) && t + lags < obs.len() && sensor_dims > 0
+            {
                 let h = impulse_response(&policy, &obs[t..=t + lags], sensor_dims)?;
                 acc.add(&h);
             }
@@ -85,60 +87,187 @@ fn impulse_response(
     obs: &[Vec<f64>],
     sensor_dims: usize,
 ) -> Result<Vec<Vec<f64>>> {
-    let actor = policy.actor;
     let n = 2 * sensor_dims;
-    let (obs_filter, act_filter) = policy.filters();
-    let mut obs_filters: Vec<Option<LowPass>> = vec![obs_filter.cloned(); n];
-    let mut act_filters: Vec<Option<LowPass>> = vec![act_filter.cloned(); n];
-    let mut state = match policy.state() {
-        Some(s) => Some(s.broadcast_as((n, s.dim(1)?))?.contiguous()?),
-        None => None,
-    };
+    let mut copies = Copies::of(policy, n)?;
     let mut out = Vec::with_capacity(obs.len());
     for (k, o) in obs.iter().enumerate() {
-        let mut input = Vec::with_capacity(n * o.len());
-        for (c, f) in obs_filters.iter_mut().enumerate() {
-            let mut x = o.clone();
-            if k == 0 {
-                // Copy 2j reads o_j + ε, copy 2j + 1 reads o_j − ε.
-                x[c / 2] += if c % 2 == 0 {
-                    RESPONSE_EPS
-                } else {
-                    -RESPONSE_EPS
-                };
-            }
-            let x = match f {
-                Some(f) => f.apply(&x),
-                None => x,
-            };
-            input.extend(x.iter().map(|&v| v as f32));
+        let inputs: Vec<Vec<f64>> = (0..n)
+            .map(|c| if k == 0 { perturbed(o, c) } else { o.clone() })
+            .collect();
+        let actions = copies.act(&inputs)?;
+        out.push(difference(&actions, sensor_dims));
+    }
+    Ok(out)
+}
+
+/// Copy `c` of an observation: copy 2j reads o_j + ε, copy 2j + 1 reads o_j − ε.
+fn perturbed(o: &[f64], c: usize) -> Vec<f64> {
+    let mut x = o.to_vec();
+    x[c / 2] += if c.is_multiple_of(2) {
+        RESPONSE_EPS
+    } else {
+        -RESPONSE_EPS
+    };
+    x
+}
+
+/// The central difference (a(o_j + ε) − a(o_j − ε)) / 2ε of the copies' actions, flattened as
+/// H[i · sensor_dims + j] for action entry i and observation entry j.
+fn difference(actions: &[Vec<f64>], sensor_dims: usize) -> Vec<f64> {
+    let act_dim = actions[0].len();
+    let mut h = vec![0.0; act_dim * sensor_dims];
+    for j in 0..sensor_dims {
+        for i in 0..act_dim {
+            h[i * sensor_dims + j] =
+                (actions[2 * j][i] - actions[2 * j + 1][i]) / (2.0 * RESPONSE_EPS);
         }
-        let x = Tensor::from_vec(input, (n, o.len()), &Device::Cpu)?;
-        let step = actor.forward(&x, state.as_ref(), false)?;
-        state = step.state.map(|s| s.detach());
+    }
+    h
+}
+
+/// `n` copies of a policy rolled side by side as one batch, each from the policy's state and
+/// filter memories at the moment of copying.
+struct Copies<'a> {
+    actor: &'a dyn Actor,
+    obs_filters: Vec<Option<LowPass>>,
+    act_filters: Vec<Option<LowPass>>,
+    state: Option<Tensor>,
+}
+
+impl<'a> Copies<'a> {
+    fn of(policy: &Policy<'a>, n: usize) -> Result<Self> {
+        let (obs_filter, act_filter) = policy.filters();
+        let state = match policy.state() {
+            Some(s) => Some(s.broadcast_as((n, s.dim(1)?))?.contiguous()?),
+            None => None,
+        };
+        Ok(Copies {
+            actor: policy.actor,
+            obs_filters: vec![obs_filter.cloned(); n],
+            act_filters: vec![act_filter.cloned(); n],
+            state,
+        })
+    }
+
+    /// One step of every copy, copy `c` reading `inputs[c]`: the deterministic actions after the
+    /// filters, as [`Policy::act`] gives them.
+    fn act(&mut self, inputs: &[Vec<f64>]) -> Result<Vec<Vec<f64>>> {
+        let dim = inputs[0].len();
+        let mut x = Vec::with_capacity(inputs.len() * dim);
+        for (o, f) in inputs.iter().zip(self.obs_filters.iter_mut()) {
+            let o = match f {
+                Some(f) => f.apply(o),
+                None => o.clone(),
+            };
+            x.extend(o.iter().map(|&v| v as f32));
+        }
+        let x = Tensor::from_vec(x, (inputs.len(), dim), &Device::Cpu)?;
+        let step = self.actor.forward(&x, self.state.as_ref(), false)?;
+        self.state = step.state.map(|s| s.detach());
         let params = step.params.to_dtype(DType::F64)?.to_vec2::<f64>()?;
-        let actions: Vec<Vec<f64>> = params
+        let head = self.actor.head();
+        Ok(params
             .iter()
-            .zip(act_filters.iter_mut())
+            .zip(self.act_filters.iter_mut())
             .map(|(p, f)| {
-                let a = head_action(actor.head(), p);
+                let a = head_action(head, p);
                 match f {
                     Some(f) => f.apply(&a),
                     None => a,
                 }
             })
-            .collect();
-        let act_dim = actions[0].len();
-        let mut h = vec![0.0; act_dim * sensor_dims];
-        for j in 0..sensor_dims {
-            for i in 0..act_dim {
-                h[i * sensor_dims + j] =
-                    (actions[2 * j][i] - actions[2 * j + 1][i]) / (2.0 * RESPONSE_EPS);
-            }
-        }
-        out.push(h);
+            .collect())
     }
-    Ok(out)
+}
+
+/// The closed-loop counterpart of [`noise_response`]: G_k = ∂a_{t+k}/∂o_t with the task in the
+/// loop. Each perturbed copy of the policy drives its own copy of the task, restored to the
+/// nominal run's state at t and drawing the same later noise, so the later observations are
+/// what the perturbed actions make of the plant (the open-loop response holds them at their
+/// recorded values). The actions are those the task applies, as the fluctuation measures them.
+///
+/// Under white noise, σ·[`NoiseResponse::jitter_per_noise`] of this response is the first-order
+/// prediction of the measured fluctuation, the plant's feedback included; where the policy and
+/// the plant settle into a limit cycle, a perturbation shifts its phase and G_k does not decay.
+///
+/// Driven by [`crate::fluctuation::trace`], which calls [`ClosedLoopMeter::measure`] before
+/// every step of the traced episodes.
+pub struct ClosedLoopMeter {
+    envs: Vec<NoisyEnv>,
+    sensor_dims: usize,
+    acc: Accumulator,
+    /// Measured steps left out because a perturbed copy's episode ended within K steps.
+    skipped: usize,
+}
+
+impl ClosedLoopMeter {
+    /// `envs`: 2 × `sensor_dims` copies of the traced task, with its noise and observation
+    /// filter (their state and noise stream are overwritten at every measured step).
+    pub fn new(envs: Vec<NoisyEnv>, sensor_dims: usize, lags: usize) -> Result<Self> {
+        if envs.len() != 2 * sensor_dims {
+            return Err(Error::config(format!(
+                "closed-loop response: {} task copies for {sensor_dims} sensor entries, expected {}",
+                envs.len(),
+                2 * sensor_dims
+            )));
+        }
+        Ok(ClosedLoopMeter {
+            envs,
+            sensor_dims,
+            acc: Accumulator::new(lags),
+            skipped: 0,
+        })
+    }
+
+    /// At step `t` of an episode, `policy` about to act on `obs`, the noisy observation `env`
+    /// returned: measure G_0..G_K there if t is a measured step ([`RESPONSE_STRIDE`], step 0 left
+    /// out as in [`noise_response`]).
+    pub fn measure(
+        &mut self,
+        policy: &Policy,
+        env: &NoisyEnv,
+        obs: &[f64],
+        t: usize,
+    ) -> Result<()> {
+        if t == 0 || !t.is_multiple_of(RESPONSE_STRIDE) || self.sensor_dims == 0 {
+            return Ok(());
+        }
+        let snap = env.snapshot();
+        for e in &mut self.envs {
+            e.restore(&snap)?;
+            e.set_noise_rng(env.noise_rng().clone());
+        }
+        let n = self.envs.len();
+        let mut copies = Copies::of(policy, n)?;
+        let mut inputs: Vec<Vec<f64>> = (0..n).map(|c| perturbed(obs, c)).collect();
+        let lags = self.acc.lags;
+        let mut g = Vec::with_capacity(lags + 1);
+        for k in 0..=lags {
+            let actions = copies.act(&inputs)?;
+            let mut applied = Vec::with_capacity(n);
+            for ((e, a), input) in self.envs.iter_mut().zip(actions).zip(inputs.iter_mut()) {
+                let st = e.step(&a)?;
+                applied.push(e.last_applied_action().unwrap_or(a));
+                if k < lags && (st.terminated || st.truncated) {
+                    self.skipped += 1;
+                    return Ok(());
+                }
+                *input = st.obs;
+            }
+            g.push(difference(&applied, self.sensor_dims));
+        }
+        self.acc.add(&g);
+        Ok(())
+    }
+
+    /// Measured steps left out because a perturbed copy's episode ended within K steps.
+    pub fn skipped(&self) -> usize {
+        self.skipped
+    }
+
+    pub fn finish(self) -> NoiseResponse {
+        self.acc.finish()
+    }
 }
 
 /// Sums over measured steps of ‖H_k‖², Σ_k ‖H_k − H_{k−1}‖² and ‖Σ_k H_k‖².

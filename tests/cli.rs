@@ -603,6 +603,41 @@ fn noise_response_is_checked_and_written_beside_the_trace() {
         "{}",
         String::from_utf8_lossy(&o.stdout)
     );
+    // The closed loop needs the lags, and with them writes its own two files: on LQR the
+    // plant feeds each action back, so the memoryless MLP answers after the step as well.
+    fails(
+        &["fluctuation", "--run", d, "--closed-loop"],
+        t.path(),
+        "--response-lags",
+    );
+    let args: Vec<&str> = base
+        .iter()
+        .copied()
+        .chain(["10", "--closed-loop", "--noise", "0.1"])
+        .collect();
+    let o = smode(&args, t.path());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let folder = dir.join("fluctuation").join("gaussian-0.1");
+    let open = read_csv(&folder.join("noise-response.csv"));
+    let closed = read_csv(&folder.join("closed-loop-response.csv"));
+    assert_eq!(closed.len(), 11, "lags 0..=10");
+    assert_eq!(
+        f(&open[1], "energy"),
+        0.0,
+        "open loop: nothing after the step"
+    );
+    assert!(
+        f(&closed[1], "energy") > 0.0,
+        "closed loop: the plant answers"
+    );
+    assert!((f(&open[0], "energy") - f(&closed[0], "energy")).abs() < 1e-12);
+    let rows = read_csv(&folder.join("closed-loop-response-summary.csv"));
+    assert!(f(&rows[0], "samples") > 0.0);
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("closed-loop response: gain"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
 }
 
 #[test]

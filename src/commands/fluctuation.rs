@@ -2,11 +2,11 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Result, bail};
 
-use smode::envs::{Env, Model};
+use smode::envs::{Env, Model, NoiseSpec, NoisyEnv};
 use smode::fluctuation::{Trace, figure, trace, trace_controller};
 use smode::lowpass::DeployFilters;
 use smode::plot::Series;
-use smode::response::{NoiseResponse, RESPONSE_STRIDE, noise_response};
+use smode::response::{ClosedLoopMeter, NoiseResponse, RESPONSE_STRIDE, noise_response};
 use smode::rundir::write_atomic;
 use smode::trained::{TrainedRun, load_run};
 
@@ -139,29 +139,35 @@ fn trace_run(
     }
     let seed = cli.seed.unwrap_or(sc.seed);
     let sensor_dims = env.obs_dim() - env.clean_obs_tail();
+    let obs_filter = sc.env_config.obs_filter.map(|f| f.beta);
+    let mut closed = closed_loop_meter(a, run, &noise, obs_filter, sensor_dims)?;
     let tr = trace(
         run.actor.as_ref(),
         env,
         noise.clone(),
-        sc.env_config.obs_filter.map(|f| f.beta),
+        obs_filter,
         a.episodes,
         seed,
         a.cutoff,
         filters,
+        closed.as_mut(),
     )?;
     let response = match a.response_lags {
         Some(lags) => Some(response(run, &tr, filters, sensor_dims, lags)?),
+        None => None,
+    };
+    let closed = match closed {
+        Some(m) => Some(closed_response(run, m)?),
         None => None,
     };
     let leaf = format!("{}-{}{}", noise.kind, noise.level, filters.suffix());
     let dir = run.dir.join("fluctuation").join(leaf);
     tr.write(&dir)?;
     if let Some(r) = &response {
-        write_atomic(&dir.join("noise-response.csv"), r.lags_csv().as_bytes())?;
-        write_atomic(
-            &dir.join("noise-response-summary.csv"),
-            r.summary_csv().as_bytes(),
-        )?;
+        write_response(&dir, "noise-response", r)?;
+    }
+    if let Some((r, _)) = &closed {
+        write_response(&dir, "closed-loop-response", r)?;
     }
     print_summary(
         &format!(
@@ -187,11 +193,58 @@ fn trace_run(
         println!("  retention per step: {d}");
         action_label.push_str(&format!(" [{d}]"));
     }
-    if let Some(r) = &response {
-        println!("  noise response: {}", r.describe());
-    }
+    print_responses(response.as_ref(), closed.as_ref(), noise.level);
     let (action, state) = tr.first_episode(action_label, label, state_index);
     Ok((dir, action, state))
+}
+
+/// With `--closed-loop`, the meter and its 2 × `sensor_dims` copies of the run's task under
+/// `noise` and the run's observation filter.
+fn closed_loop_meter(
+    a: &FluctuationArgs,
+    run: &TrainedRun,
+    noise: &NoiseSpec,
+    obs_filter: Option<f64>,
+    sensor_dims: usize,
+) -> Result<Option<ClosedLoopMeter>> {
+    let Some(lags) = a.response_lags.filter(|_| a.closed_loop) else {
+        return Ok(None);
+    };
+    let sc = &run.scenario;
+    let envs = (0..2 * sensor_dims)
+        .map(|_| {
+            let e = smode::envs::make_env(sc.env, &sc.env_config)?;
+            Ok(NoisyEnv::new(e, noise.clone(), 0).with_obs_filter(obs_filter))
+        })
+        .collect::<smode::Result<Vec<_>>>()?;
+    Ok(Some(ClosedLoopMeter::new(envs, sensor_dims, lags)?))
+}
+
+/// `<stem>.csv` (energy per lag) and `<stem>-summary.csv` in `dir`.
+fn write_response(dir: &Path, stem: &str, r: &NoiseResponse) -> Result<()> {
+    write_atomic(&dir.join(format!("{stem}.csv")), r.lags_csv().as_bytes())?;
+    write_atomic(
+        &dir.join(format!("{stem}-summary.csv")),
+        r.summary_csv().as_bytes(),
+    )?;
+    Ok(())
+}
+
+fn print_responses(
+    open: Option<&NoiseResponse>,
+    closed: Option<&(NoiseResponse, usize)>,
+    level: f64,
+) {
+    if let Some(r) = open {
+        println!("  noise response: {}", r.describe());
+    }
+    if let Some((r, skipped)) = closed {
+        println!(
+            "  closed-loop response: {}; predicted noise jitter {:.4} at noise {level} ({skipped} steps left out: a copy's episode ended)",
+            r.describe(),
+            level * r.jitter_per_noise,
+        );
+    }
 }
 
 /// The noise response of `run`'s policy behind `filters` along the traced episodes.
@@ -219,6 +272,21 @@ fn response(
         );
     }
     Ok(r)
+}
+
+/// The closed-loop response and how many measured steps it left out, refused where no step
+/// could be measured.
+fn closed_response(run: &TrainedRun, m: ClosedLoopMeter) -> Result<(NoiseResponse, usize)> {
+    let skipped = m.skipped();
+    let r = m.finish();
+    if r.samples == 0 {
+        bail!(
+            "--closed-loop: no step of {} kept its perturbed copies running for --response-lags {} steps ({skipped} tried); give a smaller K",
+            run.dir.display(),
+            r.lags
+        );
+    }
+    Ok((r, skipped))
 }
 
 /// ", action filter β 0.5" and the like, for the legend.
