@@ -3,8 +3,9 @@
 and fluctuation (eq. 5, the mean norm of the step-to-step action change) and its RMS step-to-step
 action change (from trace.csv: the quantity the first-order predictions are of); the open-loop and
 the closed-loop predicted noise jitter (sigma * jitter_per_noise, at noise 0.2 only: at noise 0 there
-is no noise to predict); each response's energy at lag 20 over its energy at lag 0 (near 0 where
-the response dies out, high where a perturbation lasts: a limit cycle's phase shift); and, in
+is no noise to predict); each response's energy at lag 20 over its largest energy at any lag (near
+0 where the response dies out, near 1 where a perturbation lasts or grows: a limit cycle's phase
+shift); and, in
 OUT_CSV with "-by-setting" before ".csv", the mean of every column over each setting's seeds.
 Usage: collect.py RUNS OUT_CSV"""
 import csv, math, os, re, sys
@@ -17,8 +18,8 @@ def one(path):
 
 
 def lag_ratio(path):
-    rows = list(csv.DictReader(open(path)))
-    return float(rows[-1]["energy"]) / float(rows[0]["energy"])
+    e = [float(r["energy"]) for r in csv.DictReader(open(path))]
+    return e[-1] / max(e)
 
 
 def trace_stats(folder):
@@ -55,13 +56,13 @@ for name in sorted(os.listdir(runs)):
         "rms_action_change": rms,
         "predicted_open": 0.2 * float(op["jitter_per_noise"]),
         "predicted_closed": 0.2 * float(cl["jitter_per_noise"]),
-        "open_lag20_over_lag0": lag_ratio(os.path.join(f2, "noise-response.csv")),
-        "closed_lag20_over_lag0": lag_ratio(os.path.join(f2, "closed-loop-response.csv")),
+        "open_lag20_over_peak": lag_ratio(os.path.join(f2, "noise-response.csv")),
+        "closed_lag20_over_peak": lag_ratio(os.path.join(f2, "closed-loop-response.csv")),
         "closed_samples": cl["samples"],
         "tar_noise0": ret0,
         "fluctuation_noise0": fl0,
         "rms_action_change_noise0": rms0,
-        "closed_lag20_over_lag0_noise0": lag_ratio(os.path.join(f0, "closed-loop-response.csv")),
+        "closed_lag20_over_peak_noise0": lag_ratio(os.path.join(f0, "closed-loop-response.csv")),
     })
 with open(out, "w", newline="") as f:
     w = csv.DictWriter(f, fieldnames=list(rows[0]))
