@@ -55,7 +55,10 @@ pub struct InfadpConfig {
     pub explore_std: f64,
     /// Recurrent actor state inside the model rollout: `carry` it from model step to model step
     /// (starting at zero; the default), so the rollout sees the filter dynamics the deployed
-    /// policy has, or `zero` at every call (paper §3.1: zero for every sample in training).
+    /// policy has; `stored`: carry it from the state the acting policy held at o_0, which the
+    /// replay buffer stores with each transition (R2D2's stored state), so the rollout starts
+    /// where the deployed policy's memory was; or `zero` at every call (paper §3.1: zero for
+    /// every sample in training).
     pub rollout_state: RolloutState,
     /// Observation noise inside the model rollout: `false` (GOPS) adds noise only to o_0 (the
     /// replayed observation, noisy as the environment gave it); `true` (default) adds the run's noise kind
@@ -85,6 +88,17 @@ pub struct InfadpConfig {
 pub enum RolloutState {
     Zero,
     Carry,
+    Stored,
+}
+
+impl RolloutState {
+    /// The actor's state goes on from model step to model step.
+    fn carries(self) -> bool {
+        match self {
+            RolloutState::Zero => false,
+            RolloutState::Carry | RolloutState::Stored => true,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
@@ -159,6 +173,11 @@ impl InfadpConfig {
             if !(g.is_finite() && g > 0.0) {
                 return Err(format!("infadp.max_grad_norm must be > 0 (got {g})"));
             }
+        }
+        if self.burn_in > 0 && self.rollout_state == RolloutState::Stored {
+            return Err(
+                "infadp.burn_in applies to infadp.rollout_state: carry (calls on o_0 from the zero state); set burn_in: 0 with rollout_state: stored, which starts from the stored state".to_string(),
+            );
         }
         if self.burn_in > 1000 {
             return Err(format!(
@@ -348,8 +367,14 @@ impl Infadp {
         })
     }
 
-    /// The N-step model return G from true states `s0` whose observations are `o0`.
-    fn rollout(&mut self, s0: &Tensor, o0: &Tensor) -> candle_core::Result<Rollout> {
+    /// The N-step model return G from true states `s0` whose observations are `o0`, the actor
+    /// starting from `hid` (the stored state at o_0) under `rollout_state: stored`.
+    fn rollout(
+        &mut self,
+        s0: &Tensor,
+        o0: &Tensor,
+        hid: Option<&Tensor>,
+    ) -> candle_core::Result<Rollout> {
         let b = s0.dim(0)?;
         let dev = s0.device();
         let mut state = s0.clone();
@@ -358,7 +383,10 @@ impl Infadp {
         let mut ret = Tensor::zeros(b, DType::F32, dev)?;
         let mut penalty = Tensor::zeros((), DType::F32, dev)?;
         let mut discount = 1.0;
-        let mut actor_state: Option<Tensor> = None;
+        let mut actor_state: Option<Tensor> = match self.cfg.rollout_state {
+            RolloutState::Stored => hid.map(|h| h.detach()),
+            RolloutState::Zero | RolloutState::Carry => None,
+        };
         if self.cfg.rollout_state == RolloutState::Carry {
             for _ in 0..self.cfg.burn_in {
                 let out = self
@@ -370,13 +398,13 @@ impl Infadp {
         let start_state = actor_state.clone();
         let mut first = None;
         for k in 0..self.cfg.forward_step {
-            // Every sample starts from the zero recurrent state (paper §3.1).
+            // Under `zero` every call starts from the zero state (paper §3.1).
             let out = self.actor.forward(&obs, actor_state.as_ref(), k == 0)?;
             if k == 0 {
                 penalty = out.penalty.clone();
                 first = Some((out.params.clone(), out.state.clone()));
             }
-            if self.cfg.rollout_state == RolloutState::Carry {
+            if self.cfg.rollout_state.carries() {
                 actor_state = out.state;
             }
             let st = self.model.step(&state, &out.params)?;
@@ -441,7 +469,9 @@ impl Infadp {
         let pev = self.iteration % 2 == 0;
         self.iteration += 1;
         if pev {
-            let g = self.rollout(&batch.state, &batch.obs)?.g;
+            let g = self
+                .rollout(&batch.state, &batch.obs, batch.hid.as_ref())?
+                .g;
             let v = self.critic.forward(&batch.obs)?;
             let loss = (v - g.detach())?.sqr()?.mean_all()?;
             let grads = loss.backward()?;
@@ -452,7 +482,7 @@ impl Infadp {
                 ..InfadpMetrics::UNSET
             })
         } else {
-            let r = self.rollout(&batch.state, &batch.obs)?;
+            let r = self.rollout(&batch.state, &batch.obs, batch.hid.as_ref())?;
             let objective = r.g.mean_all()?.neg()?;
             let mut m = InfadpMetrics {
                 actor_loss: scalar(&objective)?,
@@ -548,8 +578,12 @@ impl InfadpConfig {
             // INFADP acts with its own (initially random) policy from the first step.
             random_steps: 0,
             env_steps_per_update: self.env_steps_per_update,
-            // INFADP's rollout has its own state protocol (`rollout_state`).
-            actor_state: ActorState::Zero,
+            // INFADP's rollout has its own state protocol (`rollout_state`); the buffer stores
+            // the acting policy's state only for `stored`, which starts the rollout from it.
+            actor_state: match self.rollout_state {
+                RolloutState::Stored => ActorState::Stored,
+                RolloutState::Zero | RolloutState::Carry => ActorState::Zero,
+            },
             burn_in: 0,
         }
     }

@@ -99,8 +99,8 @@ fn rollout_noise_perturbs_predicted_observations_only_when_on() {
     let b = batch();
     let g = |cfg: &InfadpConfig, noise: &NoiseSpec| {
         let mut a = lqr_agent(cfg, crate::nets::NetKind::Mlp, &nets, noise);
-        let g1 = a.rollout(&b.state, &b.obs).unwrap().g;
-        let g2 = a.rollout(&b.state, &b.obs).unwrap().g;
+        let g1 = a.rollout(&b.state, &b.obs, None).unwrap().g;
+        let g2 = a.rollout(&b.state, &b.obs, None).unwrap().g;
         (g1.to_vec1::<f32>().unwrap(), g2.to_vec1::<f32>().unwrap())
     };
     let off = InfadpConfig {
@@ -178,4 +178,55 @@ fn at_the_start_of_the_warmup_the_penalty_does_not_move_the_actor() {
         full, later,
         "past the warm-up the penalty has its full weight"
     );
+}
+
+/// Under `rollout_state: stored` the rollout starts from the batch's stored actor state (its
+/// first action is the actor's at o_0 from that state) and the buffer is asked to store states;
+/// `carry` starts from zero whatever is stored, and stores nothing.
+#[test]
+fn a_stored_rollout_starts_from_the_stored_state() {
+    let stored = InfadpConfig {
+        rollout_state: RolloutState::Stored,
+        ..InfadpConfig::default()
+    };
+    assert_eq!(stored.loop_config().actor_state, ActorState::Stored);
+    assert_eq!(
+        InfadpConfig::default().loop_config().actor_state,
+        ActorState::Zero
+    );
+    let nets = NetsConfig::default();
+    let noise = NoiseSpec::default();
+    let mut a = lqr_agent(&stored, NetKind::Smode, &nets, &noise);
+    let b = batch();
+    // A state the actor reached over two earlier observations.
+    let h1 = a.actor.forward(&b.obs, None, false).unwrap().state;
+    let h = a.actor.forward(&b.obs, h1.as_ref(), false).unwrap().state;
+    let h = h.expect("SmODE has a state").detach();
+    let want = a.actor.forward(&b.obs, Some(&h), true).unwrap().params;
+    let flat = |t: &Tensor| t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let from_stored = a.rollout(&b.state, &b.obs, Some(&h)).unwrap();
+    assert_eq!(flat(&from_stored.first_params), flat(&want));
+    let from_zero = a.rollout(&b.state, &b.obs, None).unwrap();
+    assert_ne!(flat(&from_zero.first_params), flat(&want));
+    assert_ne!(flat(&from_zero.g), flat(&from_stored.g));
+    // The same weights under `carry` ignore the stored state.
+    let mut c = lqr_agent(&InfadpConfig::default(), NetKind::Smode, &nets, &noise);
+    let carried = c.rollout(&b.state, &b.obs, Some(&h)).unwrap();
+    assert_eq!(flat(&carried.first_params), flat(&from_zero.first_params));
+}
+
+#[test]
+fn burn_in_is_refused_with_the_stored_state() {
+    let c = InfadpConfig {
+        rollout_state: RolloutState::Stored,
+        burn_in: 2,
+        ..InfadpConfig::default()
+    };
+    let e = c.validate().unwrap_err();
+    assert!(e.contains("infadp.burn_in applies to"), "{e}");
+    let carry = InfadpConfig {
+        burn_in: 2,
+        ..InfadpConfig::default()
+    };
+    assert!(carry.validate().is_ok());
 }
