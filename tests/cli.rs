@@ -706,3 +706,37 @@ fn mismatched_or_damaged_checkpoints_are_reported() {
         "truncated or corrupted",
     );
 }
+
+/// INFADP's `rollout_state: stored` starts the rollout from the acting policy's stored state; an
+/// MLP has none, so its run is the `carry` run, row for row (all but the wall clock).
+#[test]
+fn stored_rollout_state_leaves_a_stateless_net_unchanged() {
+    let short = [
+        "--steps",
+        "400",
+        "--set",
+        "eval.interval=200",
+        "--set",
+        "eval.episodes=1",
+        "--set",
+        "infadp.warmup_steps=50",
+        "--set",
+        "infadp.batch_size=16",
+    ];
+    let (_a, carry) = lqr_mlp_run(&short);
+    let mut args = short.to_vec();
+    args.extend_from_slice(&["--set", "infadp.rollout_state=stored"]);
+    let (_b, stored) = lqr_mlp_run(&args);
+    let rows = |d: &Path| {
+        let mut r = read_csv(&d.join("progress.csv"));
+        r.iter_mut().for_each(|row| {
+            row.remove("wall_s");
+        });
+        r
+    };
+    let (c, s) = (rows(&carry), rows(&stored));
+    assert!(c.len() >= 2, "{c:?}");
+    assert_eq!(c, s);
+    let cfg = std::fs::read_to_string(stored.join("config.yaml")).unwrap();
+    assert!(cfg.contains("rollout_state: stored"), "{cfg}");
+}
