@@ -19,7 +19,8 @@ def one(path):
 
 def lag_ratio(path):
     e = [float(r["energy"]) for r in csv.DictReader(open(path))]
-    return e[-1] / max(e)
+    # A network whose synapses have closed does not answer at all: no response to decay.
+    return e[-1] / max(e) if max(e) > 0 else float("nan")
 
 
 def trace_stats(folder):
@@ -80,5 +81,5 @@ with open(out2, "w", newline="") as f:
     w.writerow(["setting", "seeds"] + cols)
     for k in sorted(by):
         rs = by[k]
-        w.writerow([k, len(rs)] + [sum(float(r[c]) for r in rs) / len(rs) for c in cols])
+        w.writerow([k, len(rs)] + [sum(float(r[c]) for r in rs) / len(rs) for c in cols])  # NaN spreads
 print(f"{len(by)} settings -> {out2}")
