@@ -178,6 +178,29 @@ fn sigkill_then_resume_is_bit_identical_lqr_infadp() {
     );
 }
 
+/// INFADP's rollouts from the stored actor state: the buffer's stored states survive the kill.
+#[test]
+#[ignore = "slow tier: two 6000-step SmODE INFADP trainings, ~40 s"]
+fn sigkill_then_resume_is_bit_identical_lqr_infadp_stored_state() {
+    kill_and_resume(
+        &[
+            "--env",
+            "lqr",
+            "--net",
+            "smode",
+            "--steps",
+            "6000",
+            "--set",
+            "eval.interval=500",
+            "--set",
+            "eval.episodes=2",
+            "--set",
+            "infadp.rollout_state=stored",
+        ],
+        1500,
+    );
+}
+
 #[test]
 fn sigkill_then_resume_is_bit_identical_hopper_dsac() {
     // MuJoCo mid-episode (simulator snapshot, warm start), DSAC-T's σ̄ and noise streams.
