@@ -430,6 +430,17 @@ fn impossible_values_are_rejected() {
         "infadp.batch_size",
     );
     fails(
+        &[
+            "train",
+            "--env",
+            "lqr",
+            "--set",
+            "infadp.value_input=obs_and_actor_state",
+        ],
+        t.path(),
+        "set infadp.rollout_state: stored",
+    );
+    fails(
         &["train", "--set", "nets.smode.unfolds=0"],
         t.path(),
         "unfolds",
@@ -739,4 +750,59 @@ fn stored_rollout_state_leaves_a_stateless_net_unchanged() {
     assert_eq!(c, s);
     let cfg = std::fs::read_to_string(stored.join("config.yaml")).unwrap();
     assert!(cfg.contains("rollout_state: stored"), "{cfg}");
+}
+
+/// SmODE trains with the critic reading its state (V(o, h) from the stored states), and the
+/// run's config records it.
+#[test]
+fn a_state_reading_critic_trains_a_recurrent_net() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("runs");
+    let scen = root().join("scenarios/lqr-infadp.yaml");
+    let o = smode(
+        &[
+            "train",
+            "--scenario",
+            scen.to_str().unwrap(),
+            "--env",
+            "lqr",
+            "--net",
+            "smode",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+            "--name",
+            "vh",
+            "--steps",
+            "300",
+            "--set",
+            "eval.interval=300",
+            "--set",
+            "eval.episodes=1",
+            "--set",
+            "infadp.warmup_steps=50",
+            "--set",
+            "infadp.batch_size=16",
+            "--set",
+            "infadp.rollout_state=stored",
+            "--set",
+            "infadp.value_input=obs_and_actor_state",
+        ],
+        tmp.path(),
+    );
+    assert!(
+        o.status.success(),
+        "training failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let dir = out.join("vh");
+    let cfg = std::fs::read_to_string(dir.join("config.yaml")).unwrap();
+    assert!(cfg.contains("value_input: obs_and_actor_state"), "{cfg}");
+    let rows = read_csv(&dir.join("progress.csv"));
+    let last = rows.last().expect("a progress row");
+    assert!(f(last, "updates") > 0.0, "{last:?}");
+    assert!(
+        f(last, "critic_loss").is_finite() && f(last, "actor_loss").is_finite(),
+        "{last:?}"
+    );
 }

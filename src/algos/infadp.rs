@@ -6,6 +6,8 @@
 //!   a_k = π(o_k),  (s_{k+1}, r_k, d_{k+1}) = f(s_k, a_k),
 //!   G = Σ_{k<N} γ^k r_k + (1 − d_N) γ^N V'(o_N)      (rewards after a done are masked)
 //! Policy evaluation (critic):   L_V = mean[(V(o_0) − stopgrad(G))²]
+//! (with `value_input: obs_and_actor_state`, V(o, h) reads the recurrent actor's state too:
+//! V(o_0, h_0) with the stored h_0, and V'(o_N, h_N) with the state the rollout left)
 //! Policy improvement (actor):   L_π = −mean[G] + penalty(π)   (gradients through f and V')
 //! The two updates alternate (pev_step = pim_step = 1), and only the network just stepped is
 //! softly copied to its target (only V' is used).
@@ -70,6 +72,13 @@ pub struct InfadpConfig {
     /// so the rollout starts from the hidden state a deployed policy would hold after seeing o_0
     /// for a while, instead of from zero.
     pub burn_in: usize,
+    /// What the critic reads: `obs` (GOPS: V(o)) or `obs_and_actor_state`, V(o, h) with the
+    /// recurrent actor's state h beside the observation. For a recurrent policy the closed
+    /// loop's state is (s, h), so V(o) at the rollout's end values every memory state alike: a
+    /// memory that keeps the loop oscillating past step N is never charged for it. V(o, h) is
+    /// learned from the stored states at o_0, so it needs `rollout_state: stored`. A stateless
+    /// actor has no h, and both read the same.
+    pub value_input: ValueInput,
     /// Clip each network's global gradient norm to this value (None: no clipping, as GOPS).
     pub max_grad_norm: Option<f64>,
     /// Learning-rate schedule over the run: `constant` (GOPS) or `linear` decay to zero.
@@ -99,6 +108,13 @@ impl RolloutState {
             RolloutState::Carry | RolloutState::Stored => true,
         }
     }
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ValueInput {
+    Obs,
+    ObsAndActorState,
 }
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
@@ -139,6 +155,7 @@ impl Default for InfadpConfig {
             rollout_state: RolloutState::Carry,
             rollout_noise: true,
             burn_in: 0,
+            value_input: ValueInput::Obs,
             max_grad_norm: None,
             lr_schedule: LrSchedule::Constant,
             penalty_warmup: 0.0,
@@ -179,6 +196,13 @@ impl InfadpConfig {
                 "infadp.burn_in applies to infadp.rollout_state: carry (calls on o_0 from the zero state); set burn_in: 0 with rollout_state: stored, which starts from the stored state".to_string(),
             );
         }
+        if self.value_input == ValueInput::ObsAndActorState
+            && self.rollout_state != RolloutState::Stored
+        {
+            return Err(
+                "infadp.value_input: obs_and_actor_state learns V(o, h) from the states the replay buffer stores; set infadp.rollout_state: stored".to_string(),
+            );
+        }
         if self.burn_in > 1000 {
             return Err(format!(
                 "infadp.burn_in must be at most 1000 (got {})",
@@ -210,25 +234,41 @@ impl InfadpConfig {
     }
 }
 
-/// A state-value MLP V(o).
+/// A state-value MLP V(o), or V(o, h) when it is built with `state_dim` > 0.
 struct ValueNet {
     trunk: Trunk,
     out: candle_nn::Linear,
+    state_dim: usize,
 }
 
 impl ValueNet {
     fn new(
         obs_dim: usize,
+        state_dim: usize,
         hidden: &[usize],
         act: Activation,
         vb: candle_nn::VarBuilder,
     ) -> candle_core::Result<Self> {
-        let trunk = Trunk::new(obs_dim, hidden, act, vb.pp("trunk"))?;
-        let out = linear(hidden.last().copied().unwrap_or(obs_dim), 1, vb.pp("out"))?;
-        Ok(ValueNet { trunk, out })
+        let input = obs_dim + state_dim;
+        let trunk = Trunk::new(input, hidden, act, vb.pp("trunk"))?;
+        let out = linear(hidden.last().copied().unwrap_or(input), 1, vb.pp("out"))?;
+        Ok(ValueNet {
+            trunk,
+            out,
+            state_dim,
+        })
     }
-    fn forward(&self, obs: &Tensor) -> candle_core::Result<Tensor> {
-        self.out.forward(&self.trunk.forward(obs)?)?.squeeze(1)
+    /// V [B] at observations `obs` [B, obs_dim] and, for V(o, h), actor states `h`
+    /// [B, state_dim].
+    fn forward(&self, obs: &Tensor, h: Option<&Tensor>) -> candle_core::Result<Tensor> {
+        let input = match (self.state_dim, h) {
+            (0, _) => obs.clone(),
+            (_, Some(h)) => Tensor::cat(&[obs, h], 1)?,
+            (_, None) => candle_core::bail!(
+                "V(o, h) needs the actor's state; the batch carries none (rollout_state: stored stores it)"
+            ),
+        };
+        self.out.forward(&self.trunk.forward(&input)?)?.squeeze(1)
     }
 }
 
@@ -331,14 +371,20 @@ impl Infadp {
             Head::Deterministic,
             vb.pp("actor"),
         )?;
+        let value_state_dim = match cfg.value_input {
+            ValueInput::Obs => 0,
+            ValueInput::ObsAndActorState => actor.state_dim(),
+        };
         let critic = ValueNet::new(
             obs_dim,
+            value_state_dim,
             &cfg.critic_hidden,
             cfg.critic_activation,
             vb.pp("critic"),
         )?;
         let critic_target = ValueNet::new(
             obs_dim,
+            value_state_dim,
             &cfg.critic_hidden,
             cfg.critic_activation,
             vb.pp("critic_target"),
@@ -421,7 +467,7 @@ impl Infadp {
             (state, obs) = self.model.filter_observation(&state, obs)?;
             discount *= self.cfg.gamma;
         }
-        let v_end = self.critic_target.forward(&obs)?;
+        let v_end = self.critic_target.forward(&obs, actor_state.as_ref())?;
         let g = (ret + ((v_end * alive)? * discount)?)?;
         let (first_params, first_state) = first.expect("forward_step >= 1 (validated)");
         Ok(Rollout {
@@ -472,7 +518,7 @@ impl Infadp {
             let g = self
                 .rollout(&batch.state, &batch.obs, batch.hid.as_ref())?
                 .g;
-            let v = self.critic.forward(&batch.obs)?;
+            let v = self.critic.forward(&batch.obs, batch.hid.as_ref())?;
             let loss = (v - g.detach())?.sqr()?.mean_all()?;
             let grads = loss.backward()?;
             self.critic_opt.step(&grads)?;

@@ -1,4 +1,5 @@
-//! INFADP's unit tests: the K network's learning rate, rollout noise, the penalty warm-up.
+//! INFADP's unit tests: the K network's learning rate, rollout noise, the penalty warm-up,
+//! the stored rollout state and the state-reading critic.
 use super::*;
 use crate::envs::lqr::{LqrConfig, LqrModel};
 use candle_core::Device;
@@ -229,4 +230,94 @@ fn burn_in_is_refused_with_the_stored_state() {
         ..InfadpConfig::default()
     };
     assert!(carry.validate().is_ok());
+}
+
+#[test]
+fn a_state_reading_critic_needs_the_stored_state() {
+    let c = InfadpConfig {
+        value_input: ValueInput::ObsAndActorState,
+        ..InfadpConfig::default()
+    };
+    let e = c.validate().unwrap_err();
+    assert!(e.contains("infadp.value_input"), "{e}");
+    let stored = InfadpConfig {
+        rollout_state: RolloutState::Stored,
+        ..c
+    };
+    assert!(stored.validate().is_ok());
+}
+
+fn state_reading(rollout_state: RolloutState, value_input: ValueInput) -> InfadpConfig {
+    InfadpConfig {
+        rollout_state,
+        value_input,
+        ..InfadpConfig::default()
+    }
+}
+
+/// V(o, h) reads the actor's state: its input is [o | h], two states at one observation get two
+/// values, and the critic step takes h_0 from the batch's stored states.
+#[test]
+fn a_state_reading_critic_values_the_actor_state() {
+    let cfg = state_reading(RolloutState::Stored, ValueInput::ObsAndActorState);
+    let nets = NetsConfig::default();
+    let mut a = lqr_agent(&cfg, NetKind::Smode, &nets, &NoiseSpec::default());
+    let s = a.actor.state_dim();
+    assert!(s > 0);
+    assert_eq!(a.critic.state_dim, s);
+    let b = batch();
+    let h1 = a.actor.forward(&b.obs, None, false).unwrap().state.unwrap();
+    let h2 = a
+        .actor
+        .forward(&b.obs, Some(&h1), false)
+        .unwrap()
+        .state
+        .unwrap();
+    let flat = |t: &Tensor| t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let v1 = flat(&a.critic.forward(&b.obs, Some(&h1)).unwrap());
+    let v2 = flat(&a.critic.forward(&b.obs, Some(&h2)).unwrap());
+    assert_ne!(v1, v2, "V(o, h) ignores h");
+    let e = a.critic.forward(&b.obs, None).unwrap_err().to_string();
+    assert!(e.contains("needs the actor's state"), "{e}");
+    // The critic step reads the batch's stored states; without them it says so, not panics.
+    assert!(a.update(&b).is_err());
+    let with_states = Batch {
+        hid: Some(h1.detach()),
+        ..batch()
+    };
+    assert!(a.update(&with_states).is_ok());
+    assert!(a.update(&with_states).is_ok());
+    // A critic of observations alone, same weights elsewhere, has no state input.
+    let plain = lqr_agent(
+        &state_reading(RolloutState::Stored, ValueInput::Obs),
+        NetKind::Smode,
+        &nets,
+        &NoiseSpec::default(),
+    );
+    assert_eq!(plain.critic.state_dim, 0);
+}
+
+/// A stateless net has no h: V(o, h) is V(o), and the agent's updates are the same bit for bit.
+#[test]
+fn a_state_reading_critic_leaves_a_stateless_net_unchanged() {
+    let nets = NetsConfig::default();
+    let noise = NoiseSpec::default();
+    let mut on = lqr_agent(
+        &state_reading(RolloutState::Stored, ValueInput::ObsAndActorState),
+        NetKind::Mlp,
+        &nets,
+        &noise,
+    );
+    let mut off = lqr_agent(
+        &state_reading(RolloutState::Stored, ValueInput::Obs),
+        NetKind::Mlp,
+        &nets,
+        &noise,
+    );
+    for _ in 0..4 {
+        on.update(&batch()).unwrap();
+        off.update(&batch()).unwrap();
+    }
+    assert_eq!(actor_vars(&on, "actor."), actor_vars(&off, "actor."));
+    assert_eq!(actor_vars(&on, "critic."), actor_vars(&off, "critic."));
 }
