@@ -193,7 +193,7 @@ fn trace_run(
         println!("  retention per step: {d}");
         action_label.push_str(&format!(" [{d}]"));
     }
-    print_responses(response.as_ref(), closed.as_ref(), noise.level);
+    print_responses(response.as_ref(), closed.as_ref(), &noise);
     let (action, state) = tr.first_episode(action_label, label, state_index);
     Ok((dir, action, state))
 }
@@ -233,16 +233,19 @@ fn write_response(dir: &Path, stem: &str, r: &NoiseResponse) -> Result<()> {
 fn print_responses(
     open: Option<&NoiseResponse>,
     closed: Option<&(NoiseResponse, usize)>,
-    level: f64,
+    noise: &NoiseSpec,
 ) {
     if let Some(r) = open {
         println!("  noise response: {}", r.describe());
     }
     if let Some((r, skipped)) = closed {
+        // The first-order prediction scales with the noise's std (level/√3 for uniform).
         println!(
-            "  closed-loop response: {}; predicted noise jitter {:.4} at noise {level} ({skipped} steps left out: a copy's episode ended)",
+            "  closed-loop response: {}; predicted noise jitter {:.4} at {} noise {} ({skipped} steps left out: a copy's episode ended)",
             r.describe(),
-            level * r.jitter_per_noise,
+            noise.std() * r.jitter_per_noise,
+            noise.kind,
+            noise.level,
         );
     }
 }

@@ -182,6 +182,15 @@ impl NoiseSpec {
         Ok(n)
     }
 
+    /// The noise's standard deviation per dimension: the level for gaussian, level/√3 for
+    /// U[-level, level].
+    pub fn std(&self) -> f64 {
+        match self.kind {
+            NoiseKind::Gaussian => self.level,
+            NoiseKind::Uniform => self.level / 3f64.sqrt(),
+        }
+    }
+
     pub fn add(&self, obs: &mut [f64], rng: &mut ChaCha12Rng) {
         if self.level == 0.0 {
             return;
@@ -365,5 +374,35 @@ impl Env for NoisyEnv {
     }
     fn plot_state_index(&self) -> usize {
         self.inner.plot_state_index()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// `std()` is the spread `add` draws: the level for gaussian, level/√3 for uniform (a
+    /// half-width read as a std would overstate the noise by √3).
+    #[test]
+    fn std_is_the_standard_deviation_of_the_added_noise() {
+        for kind in [NoiseKind::Gaussian, NoiseKind::Uniform] {
+            let spec = NoiseSpec {
+                kind,
+                level: 0.3,
+                level_name: None,
+            };
+            let mut v = vec![0.0; 200_000];
+            spec.add(&mut v, &mut ChaCha12Rng::seed_from_u64(5));
+            let mean = v.iter().sum::<f64>() / v.len() as f64;
+            let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64;
+            let rel = (var.sqrt() / spec.std() - 1.0).abs();
+            assert!(
+                rel < 0.01,
+                "{kind}: sample std {} vs {}",
+                var.sqrt(),
+                spec.std()
+            );
+        }
     }
 }
