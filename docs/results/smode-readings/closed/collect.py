@@ -1,16 +1,21 @@
 #!/usr/bin/env python3
-"""One row per run of what closed.sh measured, at noise 0.2 and at noise 0: the trace's return
+"""One row per run of what closed.sh measured, at the run's noise (LEVEL of KIND, default 0.2
+gaussian) and at noise 0: the trace's return
 and fluctuation (eq. 5, the mean norm of the step-to-step action change) and its RMS step-to-step
 action change (from trace.csv: the quantity the first-order predictions are of); the open-loop and
-the closed-loop predicted noise jitter (sigma * jitter_per_noise, at noise 0.2 only: at noise 0 there
-is no noise to predict); each response's energy at lag 20 over its largest energy at any lag (near
+the closed-loop predicted noise jitter (sigma * jitter_per_noise, sigma the noise's std: LEVEL for
+gaussian, LEVEL/sqrt(3) for uniform; at the run's noise only: at noise 0 there is no noise to
+predict); each response's energy at lag 20 over its largest energy at any lag (near
 0 where the response dies out, near 1 where a perturbation lasts or grows: a limit cycle's phase
 shift); and, in
 OUT_CSV with "-by-setting" before ".csv", the mean of every column over each setting's seeds.
-Usage: collect.py RUNS OUT_CSV"""
+Usage: collect.py RUNS OUT_CSV [LEVEL [KIND]]"""
 import csv, math, os, re, sys
 
 runs, out = sys.argv[1], sys.argv[2]
+level = sys.argv[3] if len(sys.argv) > 3 else "0.2"
+kind = sys.argv[4] if len(sys.argv) > 4 else "gaussian"
+sigma = float(level) / (math.sqrt(3.0) if kind == "uniform" else 1.0)
 
 
 def one(path):
@@ -41,8 +46,8 @@ def trace_stats(folder):
 rows = []
 for name in sorted(os.listdir(runs)):
     d = os.path.join(runs, name)
-    f2 = os.path.join(d, "fluctuation", "gaussian-0.2")
-    f0 = os.path.join(d, "fluctuation", "gaussian-0")
+    f2 = os.path.join(d, "fluctuation", f"{kind}-{level}")
+    f0 = os.path.join(d, "fluctuation", f"{kind}-0")
     if not os.path.isfile(os.path.join(f2, "closed-loop-response-summary.csv")):
         continue
     m = re.match(r"(.*)-s(\d+)$", name)
@@ -55,8 +60,8 @@ for name in sorted(os.listdir(runs)):
         "tar": ret,
         "fluctuation": fl,
         "rms_action_change": rms,
-        "predicted_open": 0.2 * float(op["jitter_per_noise"]),
-        "predicted_closed": 0.2 * float(cl["jitter_per_noise"]),
+        "predicted_open": sigma * float(op["jitter_per_noise"]),
+        "predicted_closed": sigma * float(cl["jitter_per_noise"]),
         "open_lag20_over_peak": lag_ratio(os.path.join(f2, "noise-response.csv")),
         "closed_lag20_over_peak": lag_ratio(os.path.join(f2, "closed-loop-response.csv")),
         "closed_samples": cl["samples"],
