@@ -3,22 +3,26 @@
 # run directory under RUNS, `smode fluctuation --response-lags 20 --closed-loop` at the run's own
 # noise (LEVEL of KIND, default 0.2 gaussian) and without noise (the linearisation around the
 # noise-free path), 20 episodes each, then one summary CSV (collect.py) and a copy of what was
-# measured into DEST. A run counts once its evaluation at that noise exists.
-# Usage: closed.sh BIN RUNS OUT_CSV DEST [LEVEL [KIND]]
+# measured into DEST. A run counts once its evaluation at that noise exists. With ACTION_FILTER β
+# the policies are measured behind a deployment action filter of β (`--action-filter`), and the
+# results go to folders with smode's "-afilterβ" suffix.
+# Usage: closed.sh BIN RUNS OUT_CSV DEST [LEVEL [KIND [ACTION_FILTER]]]
 set -euo pipefail
 bin="$1"; runs="$2"; out="$3"; dest="$4"; level="${5:-0.2}"; kind="${6:-gaussian}"
+afilter="${7:-}"; extra=(); sfx=""
+if [ -n "$afilter" ]; then extra=(--action-filter "$afilter"); sfx="-afilter$afilter"; fi
 for d in "$runs"/*/; do
   d="${d%/}"
   [ -f "$d/eval/$kind-$level/eval.csv" ] || continue
   for noise in "$level" 0; do
-    "$bin" --quiet fluctuation --run "$d" --episodes 20 --noise "$noise" --noise-kind "$kind" --response-lags 20 --closed-loop \
-      > "$d/closed-$noise.log" 2>&1 || echo "FAILED $d noise $noise" >&2
+    "$bin" --quiet fluctuation --run "$d" --episodes 20 --noise "$noise" --noise-kind "$kind" --response-lags 20 --closed-loop "${extra[@]}" \
+      > "$d/closed-$noise$sfx.log" 2>&1 || echo "FAILED $d noise $noise" >&2
   done
   n="$(basename "$d")"
-  for v in "$d/fluctuation/$kind-$level" "$d/fluctuation/$kind-0"; do
+  for v in "$d/fluctuation/$kind-$level$sfx" "$d/fluctuation/$kind-0$sfx"; do
     mkdir -p "$dest/$n/$(basename "$v")"
     cp "$v"/episodes.csv "$v"/noise-response*.csv "$v"/closed-loop-response*.csv "$dest/$n/$(basename "$v")/"
   done
-  cp "$d/closed-$level.log" "$d/closed-0.log" "$dest/$n/"
+  cp "$d/closed-$level$sfx.log" "$d/closed-0$sfx.log" "$dest/$n/"
 done
-python3 "$(dirname "$0")/collect.py" "$runs" "$out" "$level" "$kind"
+python3 "$(dirname "$0")/collect.py" "$runs" "$out" "$level" "$kind" "$sfx"

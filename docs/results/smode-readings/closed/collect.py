@@ -9,12 +9,14 @@ predict); each response's energy at lag 20 over its largest energy at any lag (n
 0 where the response dies out, near 1 where a perturbation lasts or grows: a limit cycle's phase
 shift); and, in
 OUT_CSV with "-by-setting" before ".csv", the mean of every column over each setting's seeds.
-Usage: collect.py RUNS OUT_CSV [LEVEL [KIND]]"""
+SUFFIX (e.g. "-afilter0.5") picks the folders of a deployment filter.
+Usage: collect.py RUNS OUT_CSV [LEVEL [KIND [SUFFIX]]]"""
 import csv, math, os, re, sys
 
 runs, out = sys.argv[1], sys.argv[2]
 level = sys.argv[3] if len(sys.argv) > 3 else "0.2"
 kind = sys.argv[4] if len(sys.argv) > 4 else "gaussian"
+suffix = sys.argv[5] if len(sys.argv) > 5 else ""
 sigma = float(level) / (math.sqrt(3.0) if kind == "uniform" else 1.0)
 
 
@@ -46,8 +48,8 @@ def trace_stats(folder):
 rows = []
 for name in sorted(os.listdir(runs)):
     d = os.path.join(runs, name)
-    f2 = os.path.join(d, "fluctuation", f"{kind}-{level}")
-    f0 = os.path.join(d, "fluctuation", f"{kind}-0")
+    f2 = os.path.join(d, "fluctuation", f"{kind}-{level}{suffix}")
+    f0 = os.path.join(d, "fluctuation", f"{kind}-0{suffix}")
     if not os.path.isfile(os.path.join(f2, "closed-loop-response-summary.csv")):
         continue
     m = re.match(r"(.*)-s(\d+)$", name)
