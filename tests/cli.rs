@@ -59,9 +59,16 @@ fn short_trained() -> &'static (tempfile::TempDir, PathBuf) {
 
 /// Train the built-in LQR scenario with an MLP (seed 0) plus `extra` arguments.
 fn lqr_mlp_run(extra: &[&str]) -> (tempfile::TempDir, PathBuf) {
+    lqr_run("mlp", extra)
+}
+
+/// Train the built-in LQR scenario with `net` (seed 0) plus `extra` arguments; the run is
+/// `lqr-<net>` in the returned temporary directory.
+fn lqr_run(net: &str, extra: &[&str]) -> (tempfile::TempDir, PathBuf) {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("runs");
     let scen = root().join("scenarios/lqr-infadp.yaml");
+    let name = format!("lqr-{net}");
     let mut args = vec![
         "train",
         "--scenario",
@@ -69,14 +76,14 @@ fn lqr_mlp_run(extra: &[&str]) -> (tempfile::TempDir, PathBuf) {
         "--env",
         "lqr",
         "--net",
-        "mlp",
+        net,
         "--seed",
         "0",
         "--quiet",
         "--out",
         out.to_str().unwrap(),
         "--name",
-        "lqr-mlp",
+        &name,
     ];
     args.extend_from_slice(extra);
     let o = smode(&args, tmp.path());
@@ -85,7 +92,7 @@ fn lqr_mlp_run(extra: &[&str]) -> (tempfile::TempDir, PathBuf) {
         "training failed: {}",
         String::from_utf8_lossy(&o.stderr)
     );
-    let dir = out.join("lqr-mlp");
+    let dir = out.join(&name);
     (tmp, dir)
 }
 
@@ -756,23 +763,9 @@ fn stored_rollout_state_leaves_a_stateless_net_unchanged() {
 /// run's config records it.
 #[test]
 fn a_state_reading_critic_trains_a_recurrent_net() {
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("runs");
-    let scen = root().join("scenarios/lqr-infadp.yaml");
-    let o = smode(
+    let (_tmp, dir) = lqr_run(
+        "smode",
         &[
-            "train",
-            "--scenario",
-            scen.to_str().unwrap(),
-            "--env",
-            "lqr",
-            "--net",
-            "smode",
-            "--quiet",
-            "--out",
-            out.to_str().unwrap(),
-            "--name",
-            "vh",
             "--steps",
             "300",
             "--set",
@@ -788,14 +781,7 @@ fn a_state_reading_critic_trains_a_recurrent_net() {
             "--set",
             "infadp.value_input=obs_and_actor_state",
         ],
-        tmp.path(),
     );
-    assert!(
-        o.status.success(),
-        "training failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let dir = out.join("vh");
     let cfg = std::fs::read_to_string(dir.join("config.yaml")).unwrap();
     assert!(cfg.contains("value_input: obs_and_actor_state"), "{cfg}");
     let rows = read_csv(&dir.join("progress.csv"));
