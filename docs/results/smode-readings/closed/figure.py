@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """The closed-loop response per lag of closed.sh's runs: E||G_k||^2 over E||G_0||^2 against k at
-noise 0.2, one line per run, the open-loop response of the same runs dashed (matplotlib).
+noise 0.2, one line per run, the open-loop response of the same runs dashed (matplotlib). A run
+measured behind a deployment filter is read from its suffixed folder (gaussian-0.2-afilter0.5).
 Usage: figure.py DEST OUT_PNG SETTING [SETTING ...]  (DEST: the folder closed.sh copied into)"""
 import csv, os, sys
 
@@ -15,7 +16,11 @@ axes = axes if len(settings) > 1 else [axes]
 for ax, setting in zip(axes, settings):
     runs = sorted(n for n in os.listdir(dest) if n.rsplit("-s", 1)[0] == setting)
     for i, name in enumerate(runs):
-        folder = os.path.join(dest, name, "gaussian-0.2")
+        folder = next(
+            os.path.join(dest, name, f)
+            for f in sorted(os.listdir(os.path.join(dest, name)))
+            if f == "gaussian-0.2" or f.startswith("gaussian-0.2-")
+        )
         for stem, style in (("closed-loop-response", "-"), ("noise-response", "--")):
             rows = list(csv.DictReader(open(os.path.join(folder, stem + ".csv"))))
             e0 = float(rows[0]["energy"])
