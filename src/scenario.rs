@@ -241,6 +241,10 @@ impl Scenario {
         self.noise.validate()?;
         self.nets.validate()?;
         self.infadp.validate()?;
+        if self.algo() == AlgoKind::Infadp {
+            self.infadp
+                .check_loop_noise(self.noise.level, self.env_config.obs_filter.is_some())?;
+        }
         self.caps.validate()?;
         self.dsac.validate()?;
         self.sac.validate()?;

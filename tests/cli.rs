@@ -448,6 +448,24 @@ fn impossible_values_are_rejected() {
         "set infadp.rollout_state: stored",
     );
     fails(
+        &[
+            "train",
+            "--env",
+            "lqr",
+            "--noise",
+            "0",
+            "--set",
+            "infadp.loop_noise_penalty=1",
+        ],
+        t.path(),
+        "set noise.level > 0",
+    );
+    fails(
+        &["train", "--set", "infadp.loop_noise_penalty=-1"],
+        t.path(),
+        "infadp.loop_noise_penalty must be",
+    );
+    fails(
         &["train", "--set", "nets.smode.unfolds=0"],
         t.path(),
         "unfolds",
@@ -761,6 +779,43 @@ fn stored_rollout_state_leaves_a_stateless_net_unchanged() {
 
 /// SmODE trains with the critic reading its state (V(o, h) from the stored states), and the
 /// run's config records it.
+/// The closed-loop noise penalty trains a recurrent net, is written to config.yaml and logs
+/// its unweighted value; a run without it keeps its config and columns.
+#[test]
+fn the_loop_noise_penalty_trains_and_logs_its_value() {
+    let short = [
+        "--steps",
+        "300",
+        "--noise",
+        "0.1",
+        "--set",
+        "eval.interval=300",
+        "--set",
+        "eval.episodes=1",
+        "--set",
+        "infadp.warmup_steps=50",
+        "--set",
+        "infadp.batch_size=16",
+    ];
+    let mut with = short.to_vec();
+    with.extend(["--set", "infadp.loop_noise_penalty=1"]);
+    let (_tmp, dir) = lqr_run("smode", &with);
+    let cfg = std::fs::read_to_string(dir.join("config.yaml")).unwrap();
+    assert!(cfg.contains("loop_noise_penalty: 1"), "{cfg}");
+    let rows = read_csv(&dir.join("progress.csv"));
+    let last = rows.last().expect("a progress row");
+    assert!(f(last, "updates") > 0.0, "{last:?}");
+    assert!(
+        rows.iter().any(|r| f(r, "loop_noise") > 0.0),
+        "no positive loop_noise in {rows:?}"
+    );
+    let (_tmp2, plain) = lqr_run("smode", &short);
+    let cfg = std::fs::read_to_string(plain.join("config.yaml")).unwrap();
+    assert!(!cfg.contains("loop_noise_penalty"), "{cfg}");
+    let rows = read_csv(&plain.join("progress.csv"));
+    assert!(!rows[0].contains_key("loop_noise"), "{:?}", rows[0]);
+}
+
 #[test]
 fn a_state_reading_critic_trains_a_recurrent_net() {
     let (_tmp, dir) = lqr_run(

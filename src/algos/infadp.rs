@@ -28,12 +28,12 @@ use super::replay::Batch;
 use super::saved::{self, RngState};
 use super::settings::{ActorState, LoopConfig};
 use super::vars::{hard_copy, scalar, soft_update};
-use crate::Result;
 use crate::envs::{Model, NoiseSpec};
 use crate::nets::layers::{Activation, Trunk, linear};
 use crate::nets::{Actor, Head, NetKind, NetsConfig, build_actor};
 use crate::optim::Adam;
 use crate::params::{seeded_var_builder, vars_with_prefix};
+use crate::{Error, Result};
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -79,6 +79,17 @@ pub struct InfadpConfig {
     /// learned from the stored states at o_0, so it needs `rollout_state: stored`. A stateless
     /// actor has no h, and both read the same.
     pub value_input: ValueInput,
+    /// λ_L, weight on the closed-loop noise response (0: off, the paper and GOPS). Beside each
+    /// actor step's rollout a twin rollout runs from the same true state s_0 and the same actor
+    /// state with the noise-free observation at every step, and the actor loss gains
+    ///   λ_L · L_loop,   L_loop = (1/N) Σ_{k<N} mean_b ‖π(o_k) − π(o_k^clean)‖₂
+    /// (the Euclidean distance of CAPS, steps after either rollout's done masked out): how far
+    /// this rollout's noise moves the actions, the model's feedback included. CAPS' terms weigh
+    /// one step open loop; a memory whose delay the actor makes up with gain is charged only
+    /// through the loop, where that gain amplifies the noise (docs/results/smode-readings.md).
+    /// Beyond the paper. Left out of config.yaml when 0, so earlier runs keep their configs.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub loop_noise_penalty: f64,
     /// Clip each network's global gradient norm to this value (None: no clipping, as GOPS).
     pub max_grad_norm: Option<f64>,
     /// Learning-rate schedule over the run: `constant` (GOPS) or `linear` decay to zero.
@@ -115,6 +126,10 @@ impl RolloutState {
 pub enum ValueInput {
     Obs,
     ObsAndActorState,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
@@ -156,6 +171,7 @@ impl Default for InfadpConfig {
             rollout_noise: true,
             burn_in: 0,
             value_input: ValueInput::Obs,
+            loop_noise_penalty: 0.0,
             max_grad_norm: None,
             lr_schedule: LrSchedule::Constant,
             penalty_warmup: 0.0,
@@ -202,6 +218,12 @@ impl InfadpConfig {
             return Err(
                 "infadp.value_input: obs_and_actor_state learns V(o, h) from the states the replay buffer stores; set infadp.rollout_state: stored".to_string(),
             );
+        }
+        if !(self.loop_noise_penalty.is_finite() && self.loop_noise_penalty >= 0.0) {
+            return Err(format!(
+                "infadp.loop_noise_penalty must be a finite number >= 0 (got {}); 0 turns it off",
+                self.loop_noise_penalty
+            ));
         }
         if self.burn_in > 1000 {
             return Err(format!(
@@ -304,6 +326,18 @@ struct Rollout {
     start_state: Option<Tensor>,
     first_params: Tensor,
     first_state: Option<Tensor>,
+    /// L_loop, when the twin ran.
+    loop_noise: Option<Tensor>,
+}
+
+/// The noise-free twin of a rollout (`loop_noise_penalty`): where it is, and the summed
+/// distance of the two rollouts' actions so far.
+struct Twin {
+    obs: Tensor,
+    state: Tensor,
+    actor_state: Option<Tensor>,
+    alive: Tensor,
+    distance: Tensor,
 }
 
 /// What one INFADP update reports, in its progress.csv column order. Critic and actor steps
@@ -319,6 +353,8 @@ pub struct InfadpMetrics {
     /// CAPS' L_T and L_S, unweighted (columns only when CAPS is on).
     pub caps_temporal: f64,
     pub caps_spatial: f64,
+    /// L_loop, unweighted (column only when `loop_noise_penalty` > 0).
+    pub loop_noise: f64,
 }
 
 impl InfadpMetrics {
@@ -328,14 +364,22 @@ impl InfadpMetrics {
         penalty: f64::NAN,
         caps_temporal: f64::NAN,
         caps_spatial: f64::NAN,
+        loop_noise: f64::NAN,
     };
 
-    pub fn named(&self) -> Metrics {
-        Metrics::new(vec![
+    /// The columns of a run whose `loop_noise_penalty` is `lambda` (`loop_noise` only when on;
+    /// CAPS' columns are added after these).
+    pub fn named(&self, loop_noise_penalty: f64) -> Metrics {
+        let m = Metrics::new(vec![
             ("critic_loss", self.critic_loss),
             ("actor_loss", self.actor_loss),
             ("penalty", self.penalty),
-        ])
+        ]);
+        if loop_noise_penalty > 0.0 {
+            m.with("loop_noise", self.loop_noise)
+        } else {
+            m
+        }
     }
 }
 
@@ -361,6 +405,8 @@ impl Infadp {
         seed: u64,
         noise_seed: u64,
     ) -> Result<Self> {
+        cfg.check_loop_noise(noise.level, model.filters_observations())
+            .map_err(Error::config)?;
         let vars = VarMap::new();
         let vb = seeded_var_builder(&vars, seed, DType::F32);
         let actor = build_actor(
@@ -414,12 +460,14 @@ impl Infadp {
     }
 
     /// The N-step model return G from true states `s0` whose observations are `o0`, the actor
-    /// starting from `hid` (the stored state at o_0) under `rollout_state: stored`.
+    /// starting from `hid` (the stored state at o_0) under `rollout_state: stored`. With `twin`,
+    /// also L_loop against the noise-free twin rollout (`loop_noise_penalty`).
     fn rollout(
         &mut self,
         s0: &Tensor,
         o0: &Tensor,
         hid: Option<&Tensor>,
+        twin: bool,
     ) -> candle_core::Result<Rollout> {
         let b = s0.dim(0)?;
         let dev = s0.device();
@@ -443,12 +491,37 @@ impl Infadp {
         }
         let start_state = actor_state.clone();
         let mut first = None;
+        // The noise-free twin: same s_0 and actor state, clean observations throughout.
+        let mut clean = match twin {
+            true => Some(Twin {
+                obs: self.model.observe(s0)?,
+                state: s0.clone(),
+                actor_state: start_state.clone(),
+                alive: alive.clone(),
+                distance: Tensor::zeros((), DType::F32, dev)?,
+            }),
+            false => None,
+        };
         for k in 0..self.cfg.forward_step {
             // Under `zero` every call starts from the zero state (paper §3.1).
             let out = self.actor.forward(&obs, actor_state.as_ref(), k == 0)?;
             if k == 0 {
                 penalty = out.penalty.clone();
                 first = Some((out.params.clone(), out.state.clone()));
+            }
+            if let Some(c) = clean.as_mut() {
+                let o = self.actor.forward(&c.obs, c.actor_state.as_ref(), false)?;
+                // Per-sample ‖π(o_k) − π(o_k^clean)‖₂ while both rollouts are alive.
+                let d = ((&out.params - &o.params)?.sqr()?.sum(1)? + 1e-12)?.sqrt()?;
+                let d = ((d * &alive)? * &c.alive)?.mean_all()?;
+                c.distance = (&c.distance + d)?;
+                if self.cfg.rollout_state.carries() {
+                    c.actor_state = o.state;
+                }
+                let st = self.model.step(&c.state, &o.params)?;
+                c.alive = (&c.alive * (1.0 - &st.done)?)?;
+                c.state = st.state;
+                c.obs = self.model.observe(&c.state)?;
             }
             if self.cfg.rollout_state.carries() {
                 actor_state = out.state;
@@ -470,12 +543,17 @@ impl Infadp {
         let v_end = self.critic_target.forward(&obs, actor_state.as_ref())?;
         let g = (ret + ((v_end * alive)? * discount)?)?;
         let (first_params, first_state) = first.expect("forward_step >= 1 (validated)");
+        let loop_noise = match clean {
+            Some(c) => Some((c.distance / self.cfg.forward_step as f64)?),
+            None => None,
+        };
         Ok(Rollout {
             g,
             penalty,
             start_state,
             first_params,
             first_state,
+            loop_noise,
         })
     }
 
@@ -516,7 +594,7 @@ impl Infadp {
         self.iteration += 1;
         if pev {
             let g = self
-                .rollout(&batch.state, &batch.obs, batch.hid.as_ref())?
+                .rollout(&batch.state, &batch.obs, batch.hid.as_ref(), false)?
                 .g;
             let v = self.critic.forward(&batch.obs, batch.hid.as_ref())?;
             let loss = (v - g.detach())?.sqr()?.mean_all()?;
@@ -528,18 +606,24 @@ impl Infadp {
                 ..InfadpMetrics::UNSET
             })
         } else {
-            let r = self.rollout(&batch.state, &batch.obs, batch.hid.as_ref())?;
+            let twin = self.cfg.loop_noise_penalty > 0.0;
+            let r = self.rollout(&batch.state, &batch.obs, batch.hid.as_ref(), twin)?;
             let objective = r.g.mean_all()?.neg()?;
             let mut m = InfadpMetrics {
                 actor_loss: scalar(&objective)?,
                 penalty: scalar(&r.penalty)?,
                 ..InfadpMetrics::UNSET
             };
+            let mut actor_loss = (&objective + (&r.penalty * self.penalty_scale)?)?;
+            if let Some(l) = &r.loop_noise {
+                m.loop_noise = scalar(l)?;
+                actor_loss = (actor_loss + (l * self.cfg.loop_noise_penalty)?)?;
+            }
             // CAPS' s_t is the replayed o_0 and s_{t+1} the replayed next observation, as in
             // the model-free algorithms; the actor state is the rollout's at o_0.
             let (loss, c) = caps::add_caps(
                 &self.caps,
-                (&objective + (&r.penalty * self.penalty_scale)?)?,
+                actor_loss,
                 &*self.actor,
                 &batch.obs,
                 r.start_state.as_ref(),
@@ -567,13 +651,18 @@ impl OffPolicyAgent for Infadp {
         self.caps.needs_previous()
     }
     fn metric_columns(&self) -> Metrics {
-        caps::with_columns(&self.caps, InfadpMetrics::UNSET.named(), f64::NAN, f64::NAN)
+        caps::with_columns(
+            &self.caps,
+            InfadpMetrics::UNSET.named(self.cfg.loop_noise_penalty),
+            f64::NAN,
+            f64::NAN,
+        )
     }
     fn update(&mut self, batch: &Batch) -> Result<Metrics> {
         let m = Infadp::update(self, batch)?;
         Ok(caps::with_columns(
             &self.caps,
-            m.named(),
+            m.named(self.cfg.loop_noise_penalty),
             m.caps_temporal,
             m.caps_spatial,
         ))
@@ -614,6 +703,26 @@ impl InfadpConfig {
         } else {
             1.0
         }
+    }
+
+    /// `loop_noise_penalty` needs observation noise (`noise_level` > 0) to respond to, and a
+    /// noise-free twin of each rollout, which an observation filter (`obs_filtered`) rules out:
+    /// its memory of past noise is part of the state.
+    pub fn check_loop_noise(
+        &self,
+        noise_level: f64,
+        obs_filtered: bool,
+    ) -> std::result::Result<(), String> {
+        if self.loop_noise_penalty == 0.0 {
+            return Ok(());
+        }
+        if noise_level == 0.0 {
+            return Err("infadp.loop_noise_penalty weighs the response to the run's observation noise, and this run has none; set noise.level > 0, or loop_noise_penalty: 0".into());
+        }
+        if obs_filtered {
+            return Err("infadp.loop_noise_penalty needs a noise-free twin of each rollout, which an observation filter's memory of past noise rules out; drop env_config.obs_filter, or set loop_noise_penalty: 0".into());
+        }
+        Ok(())
     }
 
     pub fn loop_config(&self) -> LoopConfig {

@@ -90,6 +90,11 @@ pub trait Model: Send + Sync {
     /// What the policy sees of a (noisy) observation `obs` of `state`, and the state that
     /// remembers it: an observation filter inside the task acts here ([`crate::envs::filtered`]).
     /// By default the observation as it is.
+    /// Whether [`Model::filter_observation`] changes anything (an observation filter's memory
+    /// of past noise is in the state, so no noise-free twin of a rollout exists).
+    fn filters_observations(&self) -> bool {
+        false
+    }
     fn filter_observation(
         &self,
         state: &Tensor,

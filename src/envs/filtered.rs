@@ -298,6 +298,9 @@ impl Model for FilteredObsModel {
         self.inner
             .observe(&state.narrow(D::Minus1, 0, self.inner.state_dim())?)
     }
+    fn filters_observations(&self) -> bool {
+        true
+    }
     fn filter_observation(
         &self,
         state: &Tensor,

@@ -1,5 +1,5 @@
 //! INFADP's unit tests: the K network's learning rate, rollout noise, the penalty warm-up,
-//! the stored rollout state and the state-reading critic.
+//! the stored rollout state, the state-reading critic and the closed-loop noise penalty.
 use super::*;
 use crate::envs::lqr::{LqrConfig, LqrModel};
 use candle_core::Device;
@@ -100,8 +100,8 @@ fn rollout_noise_perturbs_predicted_observations_only_when_on() {
     let b = batch();
     let g = |cfg: &InfadpConfig, noise: &NoiseSpec| {
         let mut a = lqr_agent(cfg, crate::nets::NetKind::Mlp, &nets, noise);
-        let g1 = a.rollout(&b.state, &b.obs, None).unwrap().g;
-        let g2 = a.rollout(&b.state, &b.obs, None).unwrap().g;
+        let g1 = a.rollout(&b.state, &b.obs, None, false).unwrap().g;
+        let g2 = a.rollout(&b.state, &b.obs, None, false).unwrap().g;
         (g1.to_vec1::<f32>().unwrap(), g2.to_vec1::<f32>().unwrap())
     };
     let off = InfadpConfig {
@@ -205,14 +205,14 @@ fn a_stored_rollout_starts_from_the_stored_state() {
     let h = h.expect("SmODE has a state").detach();
     let want = a.actor.forward(&b.obs, Some(&h), true).unwrap().params;
     let flat = |t: &Tensor| t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
-    let from_stored = a.rollout(&b.state, &b.obs, Some(&h)).unwrap();
+    let from_stored = a.rollout(&b.state, &b.obs, Some(&h), false).unwrap();
     assert_eq!(flat(&from_stored.first_params), flat(&want));
-    let from_zero = a.rollout(&b.state, &b.obs, None).unwrap();
+    let from_zero = a.rollout(&b.state, &b.obs, None, false).unwrap();
     assert_ne!(flat(&from_zero.first_params), flat(&want));
     assert_ne!(flat(&from_zero.g), flat(&from_stored.g));
     // The same weights under `carry` ignore the stored state.
     let mut c = lqr_agent(&InfadpConfig::default(), NetKind::Smode, &nets, &noise);
-    let carried = c.rollout(&b.state, &b.obs, Some(&h)).unwrap();
+    let carried = c.rollout(&b.state, &b.obs, Some(&h), false).unwrap();
     assert_eq!(flat(&carried.first_params), flat(&from_zero.first_params));
 }
 
@@ -320,4 +320,177 @@ fn a_state_reading_critic_leaves_a_stateless_net_unchanged() {
     }
     assert_eq!(actor_vars(&on, "actor."), actor_vars(&off, "actor."));
     assert_eq!(actor_vars(&on, "critic."), actor_vars(&off, "critic."));
+}
+
+fn loop_cfg(lambda: f64, forward_step: usize) -> InfadpConfig {
+    InfadpConfig {
+        loop_noise_penalty: lambda,
+        forward_step,
+        rollout_noise: false,
+        ..InfadpConfig::default()
+    }
+}
+
+fn noise(level: f64) -> NoiseSpec {
+    NoiseSpec {
+        level,
+        ..NoiseSpec::default()
+    }
+}
+
+/// The batch with o_0 moved off the true state (LQR observes the state itself): the noise the
+/// twin rollout leaves out.
+fn perturbed_batch() -> Batch {
+    let mut b = batch();
+    let d = Tensor::new(&[[0.3f32, -0.1], [0.2, 0.2], [-0.4, 0.1]], &Device::Cpu).unwrap();
+    b.obs = (&b.obs + d).unwrap();
+    b
+}
+
+/// One model step: L_loop is mean_b ‖π(o_0) − π(o_0^clean)‖₂ with o_0^clean the model's
+/// observation of s_0, computed here from the actor directly.
+#[test]
+fn loop_noise_is_the_action_distance_to_the_clean_twin() {
+    let nets = NetsConfig::default();
+    let mut a = lqr_agent(&loop_cfg(1.0, 1), NetKind::Mlp, &nets, &noise(0.2));
+    let b = perturbed_batch();
+    let got = a.rollout(&b.state, &b.obs, None, true).unwrap();
+    let got = got
+        .loop_noise
+        .expect("the twin ran")
+        .to_scalar::<f32>()
+        .unwrap();
+    let noisy = a.actor.forward(&b.obs, None, false).unwrap().params;
+    let clean = a.actor.forward(&b.state, None, false).unwrap().params;
+    let d: Vec<f32> = (noisy - clean)
+        .unwrap()
+        .to_vec2::<f32>()
+        .unwrap()
+        .iter()
+        .map(|r| r.iter().map(|x| x * x).sum::<f32>().sqrt())
+        .collect();
+    let want = d.iter().sum::<f32>() / d.len() as f32;
+    assert!(
+        want > 1e-4,
+        "the perturbation should move the action ({want})"
+    );
+    assert!((got - want).abs() < 1e-5, "L_loop {got}, by hand {want}");
+}
+
+/// Without noise anywhere in the rollout (clean o_0, no rollout noise) the twin is the rollout
+/// itself, for a recurrent actor carrying its state too; noise on o_0 alone moves every later
+/// step through the model and the carried state.
+#[test]
+fn loop_noise_vanishes_when_the_rollout_sees_no_noise() {
+    let nets = NetsConfig::default();
+    for net in [NetKind::Mlp, NetKind::Smode, NetKind::Ltc] {
+        let mut a = lqr_agent(&loop_cfg(1.0, 5), net, &nets, &noise(0.2));
+        let b = batch();
+        let l = |a: &mut Infadp, b: &Batch| {
+            a.rollout(&b.state, &b.obs, None, true)
+                .unwrap()
+                .loop_noise
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap()
+        };
+        let none = l(&mut a, &b);
+        let one = l(&mut a, &perturbed_batch());
+        assert!(
+            none <= 1.01e-6,
+            "{net:?}: identical rollouts differ by {none}"
+        );
+        assert!(one > 2e-6, "{net:?}: {one}");
+        assert!(
+            a.rollout(&b.state, &b.obs, None, false)
+                .unwrap()
+                .loop_noise
+                .is_none()
+        );
+    }
+}
+
+/// The penalty moves the quantity it targets: actor steps weighted on L_loop lower it on a
+/// fixed batch, more than the same steps without it; progress.csv has a `loop_noise` column
+/// only when it is on.
+#[test]
+fn the_loop_noise_penalty_lowers_the_loop_noise() {
+    let nets = NetsConfig::default();
+    let b = perturbed_batch();
+    let after = |lambda: f64| {
+        let mut a = lqr_agent(&loop_cfg(lambda, 5), NetKind::Mlp, &nets, &noise(0.2));
+        let l0 = a
+            .rollout(&b.state, &b.obs, None, true)
+            .unwrap()
+            .loop_noise
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
+        for _ in 0..40 {
+            a.update(&b).unwrap();
+        }
+        let l1 = a
+            .rollout(&b.state, &b.obs, None, true)
+            .unwrap()
+            .loop_noise
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
+        (l0, l1, a)
+    };
+    let (l0, on, a) = after(100.0);
+    let (_, off, plain) = after(0.0);
+    assert!(
+        on < 0.5 * l0,
+        "40 penalised steps took L_loop from {l0} to {on}"
+    );
+    assert!(on < off, "with the penalty {on}, without {off}");
+    assert!(a.metric_columns().names().contains(&"loop_noise"));
+    assert!(!plain.metric_columns().names().contains(&"loop_noise"));
+}
+
+#[test]
+fn the_loop_noise_penalty_is_refused_where_it_cannot_act() {
+    let c = loop_cfg(-1.0, 10);
+    assert!(
+        c.validate()
+            .unwrap_err()
+            .contains("infadp.loop_noise_penalty")
+    );
+    assert!(loop_cfg(f64::NAN, 10).validate().is_err());
+    let nets = NetsConfig::default();
+    let quiet = Infadp::new(
+        &loop_cfg(1.0, 10),
+        NetKind::Mlp,
+        &nets,
+        2,
+        1,
+        Box::new(LqrModel::new(LqrConfig::default())),
+        &noise(0.0),
+        7,
+        8,
+    );
+    let e = quiet.err().expect("no noise: refused").to_string();
+    assert!(e.contains("set noise.level > 0"), "{e}");
+    let model = crate::envs::filtered::FilteredObsModel::new(
+        Box::new(LqrModel::new(LqrConfig::default())),
+        0.5,
+    )
+    .unwrap();
+    let filtered = Infadp::new(
+        &loop_cfg(1.0, 10),
+        NetKind::Mlp,
+        &nets,
+        2,
+        1,
+        Box::new(model),
+        &noise(0.2),
+        7,
+        8,
+    );
+    let e = filtered
+        .err()
+        .expect("an observation filter: refused")
+        .to_string();
+    assert!(e.contains("env_config.obs_filter"), "{e}");
 }
