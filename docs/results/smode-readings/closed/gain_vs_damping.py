@@ -11,7 +11,7 @@ import csv
 import os
 import sys
 
-PLANS = ["10", "11", "12", "13", "14", "15", "16"]
+PLANS = ["10", "11", "12", "13", "14", "15", "16", "17"]
 
 
 def ranks(xs):
