@@ -242,8 +242,11 @@ impl Scenario {
         self.nets.validate()?;
         self.infadp.validate()?;
         if self.algo() == AlgoKind::Infadp {
-            self.infadp
-                .check_loop_noise(self.noise.level, self.env_config.obs_filter.is_some())?;
+            crate::algos::infadp::check_loop_noise(
+                self.infadp.loop_noise_penalty,
+                self.noise.level,
+                self.env_config.obs_filter.is_some(),
+            )?;
         }
         self.caps.validate()?;
         self.dsac.validate()?;

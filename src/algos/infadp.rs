@@ -34,6 +34,10 @@ use crate::nets::{Actor, Head, NetKind, NetsConfig, build_actor};
 use crate::optim::Adam;
 use crate::params::{seeded_var_builder, vars_with_prefix};
 use crate::{Error, Result};
+use twin::Twin;
+pub use twin::check_loop_noise;
+
+mod twin;
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -79,16 +83,11 @@ pub struct InfadpConfig {
     /// learned from the stored states at o_0, so it needs `rollout_state: stored`. A stateless
     /// actor has no h, and both read the same.
     pub value_input: ValueInput,
-    /// λ_L, weight on the closed-loop noise response (0: off, the paper and GOPS). Beside each
-    /// actor step's rollout a twin rollout runs from the same true state s_0 and the same actor
-    /// state with the noise-free observation at every step, and the actor loss gains
-    ///   λ_L · L_loop,   L_loop = (1/N) Σ_{k<N} mean_b ‖π(o_k) − π(o_k^clean)‖₂
-    /// (the Euclidean distance of CAPS, steps after either rollout's done masked out): how far
-    /// this rollout's noise moves the actions, the model's feedback included. CAPS' terms weigh
-    /// one step open loop; a memory whose delay the actor makes up with gain is charged only
-    /// through the loop, where that gain amplifies the noise (docs/results/smode-readings.md).
-    /// Beyond the paper. Left out of config.yaml when 0, so earlier runs keep their configs.
-    #[serde(skip_serializing_if = "is_zero")]
+    /// λ_L, weight on the closed-loop noise response L_loop (0: off, the paper and GOPS): the
+    /// mean distance of each actor step's rollout actions to those of a twin rollout from the
+    /// same s_0 and actor state that sees noise-free observations ([`twin`]; a memory's gain is
+    /// charged through the loop, which CAPS' one-step terms miss). Left out of config.yaml at 0.
+    #[serde(skip_serializing_if = "twin::is_zero")]
     pub loop_noise_penalty: f64,
     /// Clip each network's global gradient norm to this value (None: no clipping, as GOPS).
     pub max_grad_norm: Option<f64>,
@@ -126,10 +125,6 @@ impl RolloutState {
 pub enum ValueInput {
     Obs,
     ObsAndActorState,
-}
-
-fn is_zero(v: &f64) -> bool {
-    *v == 0.0
 }
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
@@ -330,16 +325,6 @@ struct Rollout {
     loop_noise: Option<Tensor>,
 }
 
-/// The noise-free twin of a rollout (`loop_noise_penalty`): where it is, and the summed
-/// distance of the two rollouts' actions so far.
-struct Twin {
-    obs: Tensor,
-    state: Tensor,
-    actor_state: Option<Tensor>,
-    alive: Tensor,
-    distance: Tensor,
-}
-
 /// What one INFADP update reports, in its progress.csv column order. Critic and actor steps
 /// alternate, so each update computes only its own half (the other is NaN).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -405,8 +390,8 @@ impl Infadp {
         seed: u64,
         noise_seed: u64,
     ) -> Result<Self> {
-        cfg.check_loop_noise(noise.level, model.filters_observations())
-            .map_err(Error::config)?;
+        let filtered = model.filters_observations();
+        check_loop_noise(cfg.loop_noise_penalty, noise.level, filtered).map_err(Error::config)?;
         let vars = VarMap::new();
         let vb = seeded_var_builder(&vars, seed, DType::F32);
         let actor = build_actor(
@@ -491,15 +476,8 @@ impl Infadp {
         }
         let start_state = actor_state.clone();
         let mut first = None;
-        // The noise-free twin: same s_0 and actor state, clean observations throughout.
         let mut clean = match twin {
-            true => Some(Twin {
-                obs: self.model.observe(s0)?,
-                state: s0.clone(),
-                actor_state: start_state.clone(),
-                alive: alive.clone(),
-                distance: Tensor::zeros((), DType::F32, dev)?,
-            }),
+            true => Some(Twin::new(&*self.model, s0, start_state.clone())?),
             false => None,
         };
         for k in 0..self.cfg.forward_step {
@@ -510,18 +488,8 @@ impl Infadp {
                 first = Some((out.params.clone(), out.state.clone()));
             }
             if let Some(c) = clean.as_mut() {
-                let o = self.actor.forward(&c.obs, c.actor_state.as_ref(), false)?;
-                // Per-sample ‖π(o_k) − π(o_k^clean)‖₂ while both rollouts are alive.
-                let d = ((&out.params - &o.params)?.sqr()?.sum(1)? + 1e-12)?.sqrt()?;
-                let d = ((d * &alive)? * &c.alive)?.mean_all()?;
-                c.distance = (&c.distance + d)?;
-                if self.cfg.rollout_state.carries() {
-                    c.actor_state = o.state;
-                }
-                let st = self.model.step(&c.state, &o.params)?;
-                c.alive = (&c.alive * (1.0 - &st.done)?)?;
-                c.state = st.state;
-                c.obs = self.model.observe(&c.state)?;
+                let carry = self.cfg.rollout_state.carries();
+                c.step(&*self.actor, &*self.model, &out.params, &alive, carry)?;
             }
             if self.cfg.rollout_state.carries() {
                 actor_state = out.state;
@@ -544,7 +512,7 @@ impl Infadp {
         let g = (ret + ((v_end * alive)? * discount)?)?;
         let (first_params, first_state) = first.expect("forward_step >= 1 (validated)");
         let loop_noise = match clean {
-            Some(c) => Some((c.distance / self.cfg.forward_step as f64)?),
+            Some(c) => Some(c.loop_noise(self.cfg.forward_step)?),
             None => None,
         };
         Ok(Rollout {
@@ -703,26 +671,6 @@ impl InfadpConfig {
         } else {
             1.0
         }
-    }
-
-    /// `loop_noise_penalty` needs observation noise (`noise_level` > 0) to respond to, and a
-    /// noise-free twin of each rollout, which an observation filter (`obs_filtered`) rules out:
-    /// its memory of past noise is part of the state.
-    pub fn check_loop_noise(
-        &self,
-        noise_level: f64,
-        obs_filtered: bool,
-    ) -> std::result::Result<(), String> {
-        if self.loop_noise_penalty == 0.0 {
-            return Ok(());
-        }
-        if noise_level == 0.0 {
-            return Err("infadp.loop_noise_penalty weighs the response to the run's observation noise, and this run has none; set noise.level > 0, or loop_noise_penalty: 0".into());
-        }
-        if obs_filtered {
-            return Err("infadp.loop_noise_penalty needs a noise-free twin of each rollout, which an observation filter's memory of past noise rules out; drop env_config.obs_filter, or set loop_noise_penalty: 0".into());
-        }
-        Ok(())
     }
 
     pub fn loop_config(&self) -> LoopConfig {
