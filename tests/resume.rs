@@ -178,6 +178,32 @@ fn sigkill_then_resume_is_bit_identical_lqr_infadp() {
     );
 }
 
+/// INFADP with the closed-loop noise penalty: its twin rollouts draw nothing, so a resumed run
+/// continues exactly.
+#[test]
+#[ignore = "slow tier: two 6000-step SmODE INFADP trainings, ~40 s"]
+fn sigkill_then_resume_is_bit_identical_lqr_infadp_loop_noise() {
+    kill_and_resume(
+        &[
+            "--env",
+            "lqr",
+            "--net",
+            "smode",
+            "--noise",
+            "0.1",
+            "--steps",
+            "6000",
+            "--set",
+            "eval.interval=500",
+            "--set",
+            "eval.episodes=2",
+            "--set",
+            "infadp.loop_noise_penalty=1",
+        ],
+        1500,
+    );
+}
+
 /// INFADP's rollouts from the stored actor state: the buffer's stored states survive the kill.
 #[test]
 #[ignore = "slow tier: two 6000-step SmODE INFADP trainings, ~40 s"]
