@@ -221,8 +221,9 @@ fn reduced_table1_nets_grid_end_to_end() {
 }
 
 /// The built-in smoothing grid (`--what smoothing`, scenarios/smoothing-lqr.yaml) cut down to 1
-/// seed, 2 levels and 1100 steps: every arm trains with its own method's settings, and the
-/// summary's Pareto front and `frontier.png` come from the same cells as `ablation.csv`.
+/// seed, 2 levels and 1100 steps: every arm trains with its own method's settings (the loop
+/// noise penalty only where there is noise), and the summary's Pareto front and `frontier.png`
+/// come from the same cells as `ablation.csv`.
 #[test]
 fn reduced_smoothing_grid_end_to_end() {
     let tmp = tempfile::tempdir().unwrap();
@@ -249,7 +250,7 @@ fn reduced_smoothing_grid_end_to_end() {
     let o = smode(&args, tmp.path());
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let dir = tmp.path().join("out/ablation-lqr-smoothing");
-    let arms: [(&str, &[&str]); 10] = [
+    let arms: [(&str, &[&str]); 11] = [
         ("mlp", &["net: mlp\n"]),
         (
             "mlp-caps0.1",
@@ -266,20 +267,24 @@ fn reduced_smoothing_grid_end_to_end() {
         ),
         ("mlp-afilter0.8", &["action_filter:\n    beta: 0.8\n"]),
         ("mlp-ofilter0.5", &["obs_filter:\n    beta: 0.5\n"]),
+        ("mlp-loop1", &["loop_noise_penalty: 1.0\n"]),
         ("lipsnet", &["net: lipsnet\n"]),
         ("lipsnet-pp", &["net: lipsnet-pp\n"]),
         ("smode", &["net: smode\n"]),
     ];
     let mut r = csv::Reader::from_path(dir.join("ablation.csv")).unwrap();
     let rows: Vec<csv::StringRecord> = r.records().map(|x| x.unwrap()).collect();
-    assert_eq!(rows.len(), arms.len() * 2);
+    // The loop noise penalty has nothing to respond to at noise 0: no run there.
+    assert_eq!(rows.len(), arms.len() * 2 - 1);
+    assert!(!dir.join("runs/mlp-loop1-noise0-s0").exists());
     for (arm, settings) in arms {
         for level in ["0", "0.4"] {
             let n = rows
                 .iter()
                 .filter(|r| &r[0] == arm && &r[1] == level)
                 .count();
-            assert_eq!(n, 1, "{arm} at {level}");
+            let planned = usize::from(arm != "mlp-loop1" || level != "0");
+            assert_eq!(n, planned, "{arm} at {level}");
         }
         let cfg = std::fs::read_to_string(dir.join(format!("runs/{arm}-noise0.4-s0/config.yaml")))
             .unwrap();
@@ -287,8 +292,14 @@ fn reduced_smoothing_grid_end_to_end() {
         for s in settings {
             assert!(cfg.contains(s), "{arm} lacks {s:?}: {cfg}");
         }
-        // Only the CAPS arms carry a CAPS block, only the filter arms a filter.
+        // Only the CAPS arms carry a CAPS block, only the filter arms a filter, only the loop
+        // arm the loop penalty.
         assert_eq!(cfg.contains("caps:"), arm.contains("caps"), "{arm}: {cfg}");
+        assert_eq!(
+            cfg.contains("loop_noise_penalty"),
+            arm.contains("loop"),
+            "{arm}: {cfg}"
+        );
         assert_eq!(
             cfg.contains("action_filter:"),
             arm.contains("afilter"),
@@ -386,6 +397,34 @@ fn bad_ablation_requests_fail_cleanly() {
         (
             vec!["ablate", "--what", "spectral-norm", "--variants", "mlp"],
             "'mlp' is not a variant of --what spectral-norm",
+        ),
+        // The loop noise penalty needs INFADP and noise: asked for where no cell has both, it
+        // would run nothing.
+        (
+            vec![
+                "ablate",
+                "--env",
+                "lqr",
+                "--what",
+                "smoothing",
+                "--variants",
+                "mlp,mlp-loop1",
+                "--levels",
+                "0",
+            ],
+            "scenarios/smoothing-lqr.yaml: variant mlp-loop1 needs a task trained with INFADP and a noise level above 0",
+        ),
+        (
+            vec![
+                "ablate",
+                "--env",
+                "hopper",
+                "--what",
+                "smoothing",
+                "--variants",
+                "mlp-loop1",
+            ],
+            "which no cell of this grid has (hopper at levels level1, level2)",
         ),
     ] {
         let o = smode(&args, tmp.path());

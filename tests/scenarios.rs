@@ -5,9 +5,9 @@
 
 use std::path::{Path, PathBuf};
 
-use smode::ablation::{AblationConfig, What};
+use smode::ablation::{AblationConfig, Applies, What};
 use smode::algos::AlgoKind;
-use smode::envs::{EnvKind, make_env};
+use smode::envs::{EnvKind, LevelArg, make_env};
 use smode::kind::Kind;
 use smode::nets::NetKind;
 use smode::scenario::{EnvConfig, Scenario, builtin};
@@ -141,11 +141,23 @@ fn every_scenario_file_is_a_builtin_a_grid_or_loads() {
             cfg.env = env;
             let jobs = smode::ablation::plan(&cfg, what, Path::new("unused"))
                 .unwrap_or_else(|e| panic!("{name}: {e}"));
-            assert_eq!(
-                jobs.len(),
-                what.select(&cfg.variants).unwrap().len() * cfg.levels.len() * cfg.seeds as usize,
-                "{name}"
-            );
+            // Each arm has a run in every cell it applies to: all of them, but for the loop
+            // noise penalty, which needs INFADP and noise.
+            let infadp = AlgoKind::default_for(env) == AlgoKind::Infadp;
+            for arm in what.select(&cfg.variants).unwrap() {
+                let cells = match arm.applies {
+                    Applies::Always => cfg.levels.len(),
+                    Applies::NoisyInfadp if infadp => cfg
+                        .levels
+                        .iter()
+                        .filter(|l| !matches!(l, LevelArg::Value(x) if *x == 0.0))
+                        .count(),
+                    Applies::NoisyInfadp => 0,
+                };
+                let runs = jobs.iter().filter(|j| j.variant == arm.name).count();
+                assert_eq!(runs, cells * cfg.seeds as usize, "{name}: {}", arm.name);
+            }
+            assert!(!jobs.is_empty(), "{name}");
             continue;
         }
         let text = std::fs::read_to_string(path).unwrap();

@@ -126,10 +126,7 @@ impl What {
     /// Each arm's name and scenario overrides. Every run starts as SmODE (`plan`), so an arm
     /// that changes the network says so with `net`.
     pub fn variants(&self) -> Vec<Arm> {
-        let arm = |name: &str, sets: &[(&'static str, &str)]| Arm {
-            name: name.to_string(),
-            sets: sets.iter().map(|(k, v)| (*k, v.to_string())).collect(),
-        };
+        let arm = |name: &str, sets: &[(&'static str, &str)]| Arm::new(name, sets);
         match self {
             What::Regularisers => vec![
                 arm("smode", &[]),
@@ -201,10 +198,7 @@ const PAPER_NETS: [NetKind; 4] = [NetKind::Mlp, NetKind::Smode, NetKind::LipsNet
 /// filter's β = 0.5 is where the deployment-only one kept the MLP's return at noise 0.2
 /// (docs/results/deploy-filters.md).
 fn smoothing_arms() -> Vec<Arm> {
-    let arm = |name: &str, sets: &[(&'static str, &str)]| Arm {
-        name: name.to_string(),
-        sets: sets.iter().map(|(k, v)| (*k, v.to_string())).collect(),
-    };
+    let arm = |name: &str, sets: &[(&'static str, &str)]| Arm::new(name, sets);
     let caps = |name: &str, l: &'static str| {
         arm(
             name,
@@ -221,6 +215,7 @@ fn smoothing_arms() -> Vec<Arm> {
         Arm {
             name: name.to_string(),
             sets: vec![("net", "mlp".into()), ("env_config.action_filter", v)],
+            applies: Applies::Always,
         }
     };
     vec![
@@ -243,6 +238,14 @@ fn smoothing_arms() -> Vec<Arm> {
                 ("net", "mlp".into()),
                 ("env_config.obs_filter", "{beta: 0.5}".into()),
             ],
+            applies: Applies::Always,
+        },
+        Arm {
+            applies: Applies::NoisyInfadp,
+            ..arm(
+                "mlp-loop1",
+                &[("net", "mlp"), ("infadp.loop_noise_penalty", "1")],
+            )
         },
         arm("lipsnet", &[("net", "lipsnet")]),
         arm("lipsnet-pp", &[("net", "lipsnet-pp")]),
@@ -263,17 +266,62 @@ fn tasks_x_nets(tasks: &[Task], extra: &[(&'static str, &str)]) -> Vec<Arm> {
             arms.push(Arm {
                 name: format!("{}-{n}", t.name()),
                 sets,
+                applies: Applies::Always,
             });
         }
     }
     arms
 }
 
-/// One arm of an ablation: its name (the run directories' prefix) and scenario overrides.
+/// One arm of an ablation: its name (the run directories' prefix), scenario overrides, and
+/// the grid cells it has a run in.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Arm {
     pub name: String,
     pub sets: Vec<(&'static str, String)>,
+    pub applies: Applies,
+}
+
+impl Arm {
+    fn new(name: &str, sets: &[(&'static str, &str)]) -> Arm {
+        Arm {
+            name: name.to_string(),
+            sets: sets.iter().map(|(k, v)| (*k, v.to_string())).collect(),
+            applies: Applies::Always,
+        }
+    }
+}
+
+/// Where an arm's method exists: a grid plans the arm only in the cells (task, noise level)
+/// whose run, before the arm's own settings, satisfies this.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Applies {
+    /// Every cell.
+    Always,
+    /// A task trained with INFADP, at a noise level above 0: INFADP's loop noise penalty
+    /// (src/algos/infadp/twin.rs) compares the rollout with a noise-free twin, so it needs
+    /// INFADP's model and noise to respond to.
+    NoisyInfadp,
+}
+
+impl Applies {
+    /// Whether a run with the settings `base` (the cell's, before the arm's) can take the arm.
+    pub fn to(self, base: &Scenario) -> bool {
+        match self {
+            Applies::Always => true,
+            Applies::NoisyInfadp => {
+                base.algo() == crate::algos::AlgoKind::Infadp && base.noise.level > 0.0
+            }
+        }
+    }
+
+    /// What a cell that cannot take the arm lacks, for the error when no cell can.
+    fn needs(self) -> &'static str {
+        match self {
+            Applies::Always => "nothing",
+            Applies::NoisyInfadp => "a task trained with INFADP and a noise level above 0",
+        }
+    }
 }
 
 /// The grid, from `scenarios/ablation-<env>.yaml` and flags.
@@ -358,6 +406,7 @@ pub struct Job {
 }
 
 /// Build every run's scenario up front, so a bad setting fails before anything trains.
+/// An arm that applies only to some cells ([`Applies`]) has runs only there.
 pub fn plan(cfg: &AblationConfig, what: What, out: &Path) -> Result<Vec<Job>> {
     let mut jobs = Vec::new();
     for arm in what.select(&cfg.variants).map_err(Error::config)? {
@@ -378,6 +427,9 @@ pub fn plan(cfg: &AblationConfig, what: What, out: &Path) -> Result<Vec<Job>> {
                         k.clone(),
                         serde_yaml_ng::to_string(v).map_err(|e| Error::config(e.to_string()))?,
                     ));
+                }
+                if arm.applies != Applies::Always && !arm.applies.to(&Scenario::load(None, &ov)?) {
+                    continue;
                 }
                 for (k, v) in sets {
                     ov.push((k.to_string(), v.clone()));
@@ -491,6 +543,24 @@ impl Grid {
             let e = e.strip_prefix("command line: ").unwrap_or(&e).to_string();
             Error::config(format!("{origin}: set: {e}"))
         })?;
+        // An arm asked for by name that has no cell here would silently run nothing.
+        if let Some(arm) = what
+            .select(&cfg.variants)
+            .map_err(Error::config)?
+            .iter()
+            .find(|a| cfg.variants.contains(&a.name) && !jobs.iter().any(|j| j.variant == a.name))
+        {
+            return Err(Error::config(format!(
+                "{origin}: variant {} needs {}, which no cell of this grid has ({env} at levels {}); drop it from the variants",
+                arm.name,
+                arm.applies.needs(),
+                cfg.levels
+                    .iter()
+                    .map(|l| l.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )));
+        }
         if cfg.mpc_baseline && !env.has_model() {
             return Err(Error::config(format!(
                 "{origin}: mpc_baseline needs a task with a model, and {env} has none"

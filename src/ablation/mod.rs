@@ -11,7 +11,7 @@ pub mod report;
 pub mod run;
 pub mod slurm;
 
-pub use grid::{AblationConfig, Grid, GridRequest, Job, What, plan};
+pub use grid::{AblationConfig, Applies, Arm, Grid, GridRequest, Job, What, plan};
 pub use report::{
     Cell, figure, missing_md, report_md, results_csv, summarise, summary_md, write_outputs,
 };
