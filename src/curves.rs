@@ -65,12 +65,39 @@ fn parse_columns(label: &str, text: &str, origin: &str, suffix: &str) -> Result<
         col(&format!("eval_fluctuation{suffix}"))?,
         col(&format!("eval_fluctuation{suffix}_std"))?,
     ];
+    // An empty field is a value the row does not have (no evaluation, or none finite), and
+    // such a row is left out; anything else that does not read as smode wrote it is damage,
+    // named rather than drawn around.
     let mut points = Vec::new();
-    for line in lines {
+    let mut last_step = 0u64;
+    for (n, line) in lines.enumerate() {
+        let row = n + 2;
+        let bad = |what: &str| {
+            Error::config(format!(
+                "{origin} line {row} {what} ('{line}'); it is not as smode wrote it: restore the file or leave the run out"
+            ))
+        };
         let f: Vec<&str> = line.split(',').collect();
-        let mut p = [f64::NAN; 5];
-        for (k, &i) in idx.iter().enumerate() {
-            p[k] = f.get(i).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN);
+        if f.len() != header.len() {
+            return Err(bad(&format!(
+                "has {} fields under a header of {}",
+                f.len(),
+                header.len()
+            )));
+        }
+        let step: u64 = f[idx[0]].parse().map_err(|_| bad("has no step count"))?;
+        if step < last_step {
+            return Err(bad(&format!("goes back to step {step} after {last_step}")));
+        }
+        last_step = step;
+        let mut p = [step as f64, f64::NAN, f64::NAN, f64::NAN, f64::NAN];
+        for (k, &i) in idx.iter().enumerate().skip(1) {
+            p[k] = match f[i] {
+                "" => f64::NAN,
+                v => v
+                    .parse()
+                    .map_err(|_| bad(&format!("has '{v}' for {}", header[i])))?,
+            };
         }
         if p.iter().all(|v| v.is_finite()) {
             points.push(p);
@@ -120,6 +147,36 @@ pub fn draw(curves: &[Curve], path: &Path) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Rows without an evaluation (empty fields) are left out; a row smode would not write is
+    /// an error naming its line, never a silently thinner curve.
+    #[test]
+    fn damaged_rows_are_named_and_rows_without_an_evaluation_skipped() {
+        let h = "step,eval_tar,eval_tar_std,eval_fluctuation,eval_fluctuation_std\n";
+        let ok = format!("{h}10,,,,\n20,1,0.5,0.2,0.1\n20,inf,0,0,0\n");
+        assert_eq!(
+            parse("c", &ok, "p").unwrap().points,
+            vec![[20.0, 1.0, 0.5, 0.2, 0.1]]
+        );
+        for (rows, needle) in [
+            ("10\n", "line 2 has 1 fields under a header of 5"),
+            ("abc,1,0.5,0.2,0.1\n", "line 2 has no step count"),
+            (
+                "10,1,0.5,0.2,0.1\n20,hello,0.5,0.2,0.1\n",
+                "line 3 has 'hello' for eval_tar",
+            ),
+            (
+                "20,1,0.5,0.2,0.1\n10,1,0.5,0.2,0.1\n",
+                "goes back to step 10 after 20",
+            ),
+        ] {
+            let e = parse("c", &format!("{h}{rows}"), "p")
+                .err()
+                .unwrap()
+                .to_string();
+            assert!(e.contains(needle), "{rows:?}: {e}");
+        }
+    }
 
     #[test]
     fn stateless_columns_are_a_second_curve_only_where_present() {

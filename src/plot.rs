@@ -109,6 +109,47 @@ pub fn tick_label(v: f64) -> String {
     s + suffix
 }
 
+/// Whether a figure may be written to `path`, asked before any work: a `.png` file in an
+/// existing directory, and where a file is there already, a PNG (a figure drawn before),
+/// so a mistyped path never overwrites a run's config, CSV or checkpoint with an image.
+pub fn check_png_target(path: &std::path::Path) -> Result<()> {
+    let shown = path.display();
+    if path.is_dir() {
+        return Err(Error::config(format!(
+            "{shown} is a directory; give a .png file path"
+        )));
+    }
+    let png = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"));
+    if !png {
+        return Err(Error::config(format!(
+            "{shown}: figures are PNG files; give a path ending in .png"
+        )));
+    }
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty())
+        && !parent.is_dir()
+    {
+        return Err(Error::config(format!(
+            "{shown}: directory {} does not exist",
+            parent.display()
+        )));
+    }
+    if path.exists() {
+        let mut head = [0u8; 8];
+        let is_png = std::fs::File::open(path)
+            .and_then(|mut f| std::io::Read::read_exact(&mut f, &mut head))
+            .is_ok()
+            && head == *b"\x89PNG\r\n\x1a\n";
+        if !is_png {
+            return Err(Error::config(format!(
+                "{shown} exists and is not a PNG image; a figure would overwrite it: give another path"
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Draw `panels` side by side, each `panel_w` × `h` pixels, and write the PNG to `path`.
 pub fn save_png(path: &std::path::Path, panels: &[Panel], panel_w: u32, h: u32) -> Result<()> {
     fonts();

@@ -87,7 +87,15 @@ pub fn train(sc: &Scenario, dir: &Path, quiet: bool) -> Result<TrainOutcome> {
 /// Train with the scenario's algorithm, as `opts` says.
 pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<TrainOutcome> {
     let trainer = if opts.resume {
-        Trainer::resume(sc, dir, opts)?
+        let t = Trainer::resume(sc, dir, opts)?;
+        // `train --resume --steps` may raise the budget: the run's config says so only once
+        // every check of the checkpoint and progress.csv has passed, so a refused resume
+        // leaves the directory as it was.
+        let cfg = dir.join(crate::rundir::CONFIG_FILE);
+        if Scenario::load_saved(&cfg, &[])?.steps != sc.steps {
+            crate::rundir::write_atomic(&cfg, sc.to_yaml().as_bytes())?;
+        }
+        t
     } else {
         Trainer::new(sc, dir, opts)?
     };

@@ -95,4 +95,43 @@ fn training_draws_progress_png_and_plot_overlays_runs() {
         assert!(!err.contains("panicked"));
     }
     assert!(!cwd.join("x.png").exists());
+
+    // A figure path that is not a .png, or a file there that is not an image, is refused before
+    // anything is drawn: a mistyped --out never overwrites a run's files.
+    let config = std::fs::read(cwd.join("runs/a/config.yaml")).unwrap();
+    std::fs::write(cwd.join("notes.png"), "not an image").unwrap();
+    for (out, needle) in [
+        ("runs/a/config.yaml", "give a path ending in .png"),
+        ("fig.svg", "give a path ending in .png"),
+        ("notes.png", "exists and is not a PNG image"),
+        ("nodir/x.png", "directory nodir does not exist"),
+    ] {
+        let o = smode(&["plot", "--run", "runs/a", "--out", out], cwd);
+        let err = String::from_utf8_lossy(&o.stderr).trim().to_string();
+        assert_eq!(o.status.code(), Some(2), "{out}: {err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.contains(needle), "{out}: {err}");
+    }
+    assert_eq!(
+        std::fs::read(cwd.join("runs/a/config.yaml")).unwrap(),
+        config
+    );
+    assert_eq!(
+        std::fs::read(cwd.join("notes.png")).unwrap(),
+        b"not an image"
+    );
+    assert!(!cwd.join("fig.svg").exists());
+    // An existing figure is redrawn in place.
+    let o = smode(&["plot", "--run", "runs/a", "--out", "both.png"], cwd);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    // A damaged progress.csv is named, not drawn around.
+    std::fs::copy(cwd.join("runs/a/progress.csv"), cwd.join("keep.csv")).unwrap();
+    let mut text = std::fs::read_to_string(cwd.join("runs/a/progress.csv")).unwrap();
+    text.push_str("10\n");
+    std::fs::write(cwd.join("runs/a/progress.csv"), text).unwrap();
+    let o = smode(&["plot", "--run", "runs/a", "--out", "both.png"], cwd);
+    let err = String::from_utf8_lossy(&o.stderr).trim().to_string();
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("has 1 fields under a header of"), "{err}");
 }

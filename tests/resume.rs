@@ -412,6 +412,32 @@ fn resume_refuses_changes_and_finished_runs() {
         before,
         "a refused resume must not touch the run"
     );
+    // A damaged progress.csv (emptied, a row cut short, another header) is refused before the
+    // raised budget reaches config.yaml: the run's files stay as they were.
+    let config = std::fs::read(cwd.join("runs/r/config.yaml")).unwrap();
+    let text = String::from_utf8(before.clone()).unwrap();
+    let header = text.lines().next().unwrap();
+    for (damaged, needle) in [
+        (String::new(), "progress.csv is empty"),
+        (
+            format!("{header}\n200\n"),
+            "has a row of 1 fields under a header of",
+        ),
+        (text.replacen("step,", "stp,", 1), "has another header"),
+    ] {
+        std::fs::write(cwd.join("runs/r/progress.csv"), &damaged).unwrap();
+        one_line_error(&["--steps", "800", "--quiet"], needle);
+        assert_eq!(
+            std::fs::read(cwd.join("runs/r/config.yaml")).unwrap(),
+            config,
+            "{needle}: the refused resume rewrote config.yaml"
+        );
+        assert_eq!(
+            std::fs::read_to_string(cwd.join("runs/r/progress.csv")).unwrap(),
+            damaged
+        );
+    }
+    std::fs::write(cwd.join("runs/r/progress.csv"), &before).unwrap();
     // Without a saved buffer the run still continues (refilling the buffer first).
     let o = smode(
         &[

@@ -81,21 +81,7 @@ fn check_args(a: &FluctuationArgs) -> Result<()> {
     }
     // The figure is written last, after every run's traces: a bad path must fail before those.
     if let Some(f) = &a.figure {
-        if f.is_dir() {
-            bail!(
-                "--figure {} is a directory; give a .png file path",
-                f.display()
-            );
-        }
-        if let Some(parent) = f.parent().filter(|p| !p.as_os_str().is_empty()) {
-            if !parent.is_dir() {
-                bail!(
-                    "--figure {}: directory {} does not exist",
-                    f.display(),
-                    parent.display()
-                );
-            }
-        }
+        smode::plot::check_png_target(f).map_err(|e| anyhow::anyhow!("--figure {e}"))?;
     }
     Ok(())
 }

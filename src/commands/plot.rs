@@ -10,6 +10,7 @@ pub fn run(cli: &Cli, a: &PlotArgs) -> Result<()> {
         (None, [one]) => one.join("progress.png"),
         (None, _) => bail!("--out FILE.png is required when overlaying several runs"),
     };
+    smode::plot::check_png_target(&out).map_err(|e| anyhow::anyhow!("--out {e}"))?;
     // Every input is read and parsed before the figure is written.
     let mut curves = Vec::new();
     for dir in &a.run {

@@ -102,9 +102,6 @@ fn resume(cli: &Cli, a: &TrainArgs, dir: &Path, overrides: &[(String, String)]) 
         smode::Error::Config(msg) => anyhow::anyhow!("--resume: {msg}"),
         other => other.into(),
     })?;
-    if wanted.steps != original.steps {
-        write_atomic(&cfg, wanted.to_yaml().as_bytes())?;
-    }
     if !cli.quiet {
         eprintln!(
             "smode: resuming {} on {} up to step {} in {}",

@@ -81,7 +81,17 @@ impl ProgressLog {
     /// without the stateless columns keeps its own layout (runs from before they existed resume).
     pub fn resume(&mut self, step: u64) -> Result<()> {
         let path = &self.path;
+        // Absent is a run stopped before its first row (with `eval.interval: 0` that is the
+        // end); smode never leaves the file empty or a row cut short (rows are written whole,
+        // atomically), so either is damage, and resuming would build on it.
+        let damaged = |what: String| {
+            Error::config(format!(
+                "{} {what}; restore it from a copy, or start the run again without --resume",
+                path.display()
+            ))
+        };
         let text = match std::fs::read_to_string(path) {
+            Ok(t) if t.trim().is_empty() => return Err(damaged("is empty".into())),
             Ok(t) => t,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
             Err(source) => {
@@ -94,25 +104,27 @@ impl ProgressLog {
             && first != self.rows[0]
         {
             if first != Self::header(&self.metric_names, !self.stateless) {
-                return Err(Error::config(format!(
-                    "{} has another header than this run writes; it belongs to another algorithm",
-                    path.display()
-                )));
+                return Err(damaged(
+                    "has another header than this run writes (another algorithm's, or damaged)"
+                        .into(),
+                ));
             }
             self.stateless = !self.stateless;
             self.rows[0] = first.to_string();
         }
+        let columns = self.rows[0].split(',').count();
         for line in lines {
             let s: Option<u64> = line.split(',').next().and_then(|v| v.parse().ok());
+            let fields = line.split(',').count();
             match s {
-                Some(s) if s <= step => self.rows.push(line.to_string()),
-                Some(_) => {}
-                None => {
-                    return Err(Error::config(format!(
-                        "{} has a malformed row '{line}'",
-                        path.display()
+                Some(_) if fields != columns => {
+                    return Err(damaged(format!(
+                        "has a row of {fields} fields under a header of {columns} ('{line}')"
                     )));
                 }
+                Some(s) if s <= step => self.rows.push(line.to_string()),
+                Some(_) => {}
+                None => return Err(damaged(format!("has a malformed row '{line}'"))),
             }
         }
         Ok(())
