@@ -107,17 +107,17 @@ pub struct AblateArgs {
     /// collect the finished cells without running any (docs/cluster.md).
     #[arg(long, value_parser = KindParser::<Launcher>::new())]
     pub launcher: Option<Launcher>,
-    /// Slurm: at most this many cells at once (the array's `%MAX`).
-    #[arg(long, default_value_t = 16)]
-    pub max_parallel: usize,
+    /// Slurm: at most this many cells at once (the array's `%MAX`) [default: 16].
+    #[arg(long)]
+    pub max_parallel: Option<usize>,
     /// Slurm: an extra sbatch option, e.g. --slurm-opt=--partition=cpu (repeatable; the grid
     /// file's `slurm:` list comes first).
     #[arg(long = "slurm-opt", value_name = "OPT", allow_hyphen_values = true)]
     pub slurm_opt: Vec<String>,
     /// Slurm: seconds of SIGTERM warning before a time limit or preemption kills a cell; the
-    /// cell checkpoints and a requeued or resubmitted cell continues from there.
-    #[arg(long, default_value_t = 120)]
-    pub slurm_warning: u64,
+    /// cell checkpoints and a requeued or resubmitted cell continues from there [default: 120].
+    #[arg(long)]
+    pub slurm_warning: Option<u64>,
     /// Run only cell I of the grid's plan (what each Slurm array task runs).
     #[arg(long, value_name = "I")]
     pub cell: Option<usize>,

@@ -74,8 +74,8 @@ impl Error {
 /// What to do about a corrupted checkpoint: the run's other checkpoint is usually intact.
 fn corrupted_advice(path: &std::path::Path) -> &'static str {
     if path.file_stem().is_some_and(|s| s == "best") {
-        "use last.safetensors (--checkpoint last) or retrain"
+        "evaluate last.safetensors instead (smode eval --checkpoint last), or retrain"
     } else {
-        "use best.safetensors (--checkpoint best) or retrain"
+        "evaluate best.safetensors instead (smode eval --checkpoint best), or retrain"
     }
 }

@@ -101,7 +101,7 @@ fn clap_exit(e: clap::Error) -> ExitCode {
         // `smode` alone: clap would print the whole help to stderr as an error.
         ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
             eprintln!(
-                "smode: error: a command is required: train, eval, ablate, fluctuation or rollout; see smode --help"
+                "smode: error: a command is required: train, eval, ablate, fluctuation, rollout or plot; see smode --help"
             );
             return ExitCode::from(2);
         }

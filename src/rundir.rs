@@ -129,6 +129,12 @@ pub fn create_run_dir(out: &Path, base: &str) -> Result<PathBuf> {
     )))
 }
 
+/// Whether `dir` is a training run's directory (it holds the run's config.yaml): `--out` names
+/// the directory that holds runs, and a run made inside another would be taken for part of it.
+pub fn is_run_dir(dir: &Path) -> bool {
+    dir.join(CONFIG_FILE).is_file()
+}
+
 pub const CONFIG_FILE: &str = "config.yaml";
 pub const PROGRESS_FILE: &str = "progress.csv";
 pub const CHECKPOINT_DIR: &str = "checkpoints";

@@ -311,6 +311,21 @@ impl Scenario {
 
 /// Set `a.b.c` in a YAML mapping to a scalar parsed as YAML (so `0.1`, `true`, `[64, 64]` work).
 pub fn set_path(root: &mut Value, key: &str, raw: &str) -> Result<()> {
+    // YAML reads an empty value as null, which would reset a whole section to the code's
+    // defaults (`--set infadp=`): almost always a typo, so it takes an explicit `null`.
+    if raw.trim().is_empty() {
+        return Err(Error::config(format!(
+            "--set {key}= has no value; give one after '=' (e.g. --set {key}=0.1), or `null` to clear it"
+        )));
+    }
+    // YAML spells them .nan and .inf; read the plain spellings as numbers too, so the setting's
+    // own range check names the problem instead of a type error.
+    let raw = match raw.trim().to_ascii_lowercase().as_str() {
+        "nan" => ".nan",
+        "inf" | "+inf" => ".inf",
+        "-inf" => "-.inf",
+        _ => raw,
+    };
     let parsed: Value = serde_yaml_ng::from_str(raw)
         .map_err(|e| Error::config(format!("--set {key}={raw}: value is not valid YAML: {e}")))?;
     let mut cur = root;

@@ -185,6 +185,14 @@ impl<'a> Trainer<'a> {
     /// A fresh run in `dir`.
     pub fn new(sc: &'a Scenario, dir: &'a Path, opts: &'a TrainOptions) -> Result<Self> {
         let t = Self::build(sc, dir, opts)?;
+        if !opts.quiet && t.lc.warmup_steps >= sc.steps {
+            eprintln!(
+                "smode: warning: this run makes no gradient update: its warm-up is {} steps of a {}-step budget; raise --steps or lower {}.warmup_steps",
+                t.lc.warmup_steps,
+                sc.steps,
+                sc.algo()
+            );
+        }
         if !opts.save_buffer && !opts.quiet && sc.steps > 100_000 {
             eprintln!(
                 "smode: checkpoints leave out the replay buffer ({:.0} MB at capacity); --save-buffer keeps it so a resumed run is bit-identical",

@@ -471,11 +471,97 @@ fn impossible_values_are_rejected() {
         "unfolds",
     );
     fails(&["train", "--set", "noequals"], t.path(), "KEY=VALUE");
+    // An empty value would reset the whole section; nan is read as the number, and then the
+    // setting's own range check speaks.
+    fails(
+        &["train", "--env", "lqr", "--set", "infadp="],
+        t.path(),
+        "--set infadp= has no value",
+    );
+    fails(
+        &["train", "--env", "lqr", "--set", "infadp.actor_lr=nan"],
+        t.path(),
+        "infadp.actor_lr must be in (0, 1) (got NaN)",
+    );
     fails(&["train", "--threads", "0"], t.path(), "--threads");
+    // Flags that would do nothing are refused, not ignored.
+    fails(
+        &["--seed", "3", "ablate"],
+        t.path(),
+        "--seed does not apply to ablate",
+    );
+    fails(
+        &["ablate", "--slurm-warning", "30"],
+        t.path(),
+        "--slurm-warning applies to the Slurm launcher only",
+    );
+    fails(
+        &["ablate", "--levels", "0,0.1,0.10"],
+        t.path(),
+        "levels: 0.1 is given twice (entry 3)",
+    );
+    fails(
+        &["ablate", "--levels", "1e300"],
+        t.path(),
+        "levels: 1e300 is beyond",
+    );
+    fails(
+        &["eval", "--controller", "mpc", "--env", "lqr", "--stateless"],
+        t.path(),
+        "--stateless is about a trained run",
+    );
+    fails(
+        &[
+            "eval",
+            "--controller",
+            "mpc",
+            "--env",
+            "lqr",
+            "--checkpoint",
+            "middle",
+        ],
+        t.path(),
+        "--checkpoint is about a trained run",
+    );
+    fails(
+        &["eval", "--run", "runs/x", "--env", "hopper"],
+        t.path(),
+        "--env hopper names the task of --controller",
+    );
     fails(
         &["eval", "--run", "runs", "--episodes", "0"],
         t.path(),
         "--episodes",
+    );
+    // Paths that would bury or overwrite what exists: a run made inside a run's directory, a
+    // trace written over its own input.
+    std::fs::create_dir_all(t.path().join("runs/r")).unwrap();
+    std::fs::write(t.path().join("runs/r/config.yaml"), "env: lqr\n").unwrap();
+    fails(
+        &["--out", "runs/r", "train", "--env", "lqr", "--steps", "10"],
+        t.path(),
+        "--out runs/r is a run's directory",
+    );
+    fails(
+        &["--out", "runs/r", "ablate", "--steps", "10"],
+        t.path(),
+        "--out runs/r is a run's directory",
+    );
+    std::fs::write(t.path().join("a.csv"), "0,0,0,0,0,0\n").unwrap();
+    fails(
+        &[
+            "--out",
+            "a.csv",
+            "rollout",
+            "--env",
+            "walker2d",
+            "--init-state",
+            "a.csv",
+            "--actions",
+            "a.csv",
+        ],
+        t.path(),
+        "--out a.csv is the --init-state file",
     );
 }
 

@@ -10,10 +10,12 @@ use crate::envs::mujoco::Task;
 use crate::envs::vehicle::RefPath;
 use crate::envs::{EnvConfig, EnvKind, LevelArg, NoiseKind};
 use crate::kind::Kind;
-use crate::nets::NetKind;
 use crate::rundir::CONFIG_FILE;
 use crate::scenario::Scenario;
 use crate::{Error, Result};
+
+pub use super::arms::{Applies, Arm};
+use super::arms::{PAPER_NETS, smoothing_arms, tasks_x_nets};
 
 /// What is ablated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -186,144 +188,6 @@ impl What {
     }
 }
 
-/// The paper's four networks, in its tables' order.
-const PAPER_NETS: [NetKind; 4] = [NetKind::Mlp, NetKind::Smode, NetKind::LipsNet, NetKind::Ltc];
-
-/// The smoothing grid's arms (docs/algorithms.md, "Smoothing methods"): each method with the
-/// task's algorithm and protocol, a sweep of its strength where it has one. CAPS' weights and
-/// σ are assumed (the paper tunes them per task; its values were not reachable here), a decade
-/// apart so the frontier shows the trade-off; Grad-CAPS' λ_T = 1 and no spatial term are the
-/// ASAP authors' Grad-CAPS baseline (src/algos/caps.rs); the filter's β give time constants of 1.4 and 4.5
-/// steps (−1/ln β), with the previous filtered action in the observation; the observation
-/// filter's β = 0.5 is where the deployment-only one kept the MLP's return at noise 0.2
-/// (docs/results/deploy-filters.md).
-fn smoothing_arms() -> Vec<Arm> {
-    let arm = |name: &str, sets: &[(&'static str, &str)]| Arm::new(name, sets);
-    let caps = |name: &str, l: &'static str| {
-        arm(
-            name,
-            &[
-                ("net", "mlp"),
-                ("caps.lambda_t", l),
-                ("caps.lambda_s", l),
-                ("caps.sigma", "0.05"),
-            ],
-        )
-    };
-    let filter = |name: &str, beta: &str| {
-        let v = format!("{{beta: {beta}, in_obs: true}}");
-        Arm {
-            name: name.to_string(),
-            sets: vec![("net", "mlp".into()), ("env_config.action_filter", v)],
-            applies: Applies::Always,
-        }
-    };
-    vec![
-        arm("mlp", &[("net", "mlp")]),
-        caps("mlp-caps0.1", "0.1"),
-        caps("mlp-caps1", "1"),
-        arm(
-            "mlp-gradcaps1",
-            &[
-                ("net", "mlp"),
-                ("caps.lambda_t", "1"),
-                ("caps.temporal", "grad_caps"),
-            ],
-        ),
-        filter("mlp-afilter0.5", "0.5"),
-        filter("mlp-afilter0.8", "0.8"),
-        Arm {
-            name: "mlp-ofilter0.5".into(),
-            sets: vec![
-                ("net", "mlp".into()),
-                ("env_config.obs_filter", "{beta: 0.5}".into()),
-            ],
-            applies: Applies::Always,
-        },
-        Arm {
-            applies: Applies::NoisyInfadp,
-            ..arm(
-                "mlp-loop1",
-                &[("net", "mlp"), ("infadp.loop_noise_penalty", "1")],
-            )
-        },
-        arm("lipsnet", &[("net", "lipsnet")]),
-        arm("lipsnet-pp", &[("net", "lipsnet-pp")]),
-        arm("smode", &[("net", "smode")]),
-    ]
-}
-
-/// One arm per (task, net), named `<task>-<net>`, each with `extra` overrides.
-fn tasks_x_nets(tasks: &[Task], extra: &[(&'static str, &str)]) -> Vec<Arm> {
-    let mut arms = Vec::new();
-    for t in tasks {
-        for n in PAPER_NETS {
-            let mut sets = vec![
-                ("env", t.name().to_string()),
-                ("net", n.as_str().to_string()),
-            ];
-            sets.extend(extra.iter().map(|(k, v)| (*k, v.to_string())));
-            arms.push(Arm {
-                name: format!("{}-{n}", t.name()),
-                sets,
-                applies: Applies::Always,
-            });
-        }
-    }
-    arms
-}
-
-/// One arm of an ablation: its name (the run directories' prefix), scenario overrides, and
-/// the grid cells it has a run in.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Arm {
-    pub name: String,
-    pub sets: Vec<(&'static str, String)>,
-    pub applies: Applies,
-}
-
-impl Arm {
-    fn new(name: &str, sets: &[(&'static str, &str)]) -> Arm {
-        Arm {
-            name: name.to_string(),
-            sets: sets.iter().map(|(k, v)| (*k, v.to_string())).collect(),
-            applies: Applies::Always,
-        }
-    }
-}
-
-/// Where an arm's method exists: a grid plans the arm only in the cells (task, noise level)
-/// whose run, before the arm's own settings, satisfies this.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Applies {
-    /// Every cell.
-    Always,
-    /// A task trained with INFADP, at a noise level above 0: INFADP's loop noise penalty
-    /// (src/algos/infadp/twin.rs) compares the rollout with a noise-free twin, so it needs
-    /// INFADP's model and noise to respond to.
-    NoisyInfadp,
-}
-
-impl Applies {
-    /// Whether a run with the settings `base` (the cell's, before the arm's) can take the arm.
-    pub fn to(self, base: &Scenario) -> bool {
-        match self {
-            Applies::Always => true,
-            Applies::NoisyInfadp => {
-                base.algo() == crate::algos::AlgoKind::Infadp && base.noise.level > 0.0
-            }
-        }
-    }
-
-    /// What a cell that cannot take the arm lacks, for the error when no cell can.
-    fn needs(self) -> &'static str {
-        match self {
-            Applies::Always => "nothing",
-            Applies::NoisyInfadp => "a task trained with INFADP and a noise level above 0",
-        }
-    }
-}
-
 /// The grid, from `scenarios/ablation-<env>.yaml` and flags.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -380,6 +244,27 @@ impl AblationConfig {
         if self.levels.is_empty() || self.levels.iter().any(bad) {
             return Err("levels must be a non-empty list of numbers >= 0 or level1/level2".into());
         }
+        // A run directory is named by its level: a level twice would be one run trained twice
+        // at once, and one beyond any sensor's scale a name too long for the file system.
+        if let Some(x) = self.levels.iter().find_map(|l| match l {
+            LevelArg::Value(x) if *x > MAX_LEVEL => Some(*x),
+            _ => None,
+        }) {
+            return Err(format!(
+                "levels: {x:e} is beyond any observation's scale (at most {MAX_LEVEL:e})"
+            ));
+        }
+        if let Some((i, l)) = self
+            .levels
+            .iter()
+            .enumerate()
+            .find(|(i, l)| self.levels[..*i].contains(l))
+        {
+            return Err(format!(
+                "levels: {l} is given twice (entry {}); list each level once",
+                i + 1
+            ));
+        }
         if self.seeds == 0 || self.seeds > 1000 {
             return Err(format!(
                 "seeds must be between 1 and 1000 (got {})",
@@ -395,6 +280,10 @@ impl AblationConfig {
         Ok(())
     }
 }
+
+/// The largest noise level a grid takes (observations are O(1)-scaled; GOPS' and the paper's
+/// levels are at most 0.6).
+const MAX_LEVEL: f64 = 1e6;
 
 #[derive(Debug, Clone)]
 pub struct Job {
@@ -451,6 +340,29 @@ pub fn plan(cfg: &AblationConfig, what: What, out: &Path) -> Result<Vec<Job>> {
         }
     }
     Ok(jobs)
+}
+
+/// An arm asked for by name that has no cell in the grid would silently run nothing.
+fn named_arms_have_cells(
+    cfg: &AblationConfig,
+    what: What,
+    jobs: &[Job],
+) -> std::result::Result<(), String> {
+    let arms = what.select(&cfg.variants)?;
+    let Some(arm) = arms
+        .iter()
+        .find(|a| cfg.variants.contains(&a.name) && !jobs.iter().any(|j| j.variant == a.name))
+    else {
+        return Ok(());
+    };
+    let levels: Vec<String> = cfg.levels.iter().map(|l| l.to_string()).collect();
+    Err(format!(
+        "variant {} needs {}, which no cell of this grid has ({} at levels {}); drop it from the variants",
+        arm.name,
+        arm.applies.needs(),
+        cfg.env,
+        levels.join(", ")
+    ))
 }
 
 /// What a command line asks of a grid: the task and ablation, a grid file (else the built-in
@@ -543,24 +455,8 @@ impl Grid {
             let e = e.strip_prefix("command line: ").unwrap_or(&e).to_string();
             Error::config(format!("{origin}: set: {e}"))
         })?;
-        // An arm asked for by name that has no cell here would silently run nothing.
-        if let Some(arm) = what
-            .select(&cfg.variants)
-            .map_err(Error::config)?
-            .iter()
-            .find(|a| cfg.variants.contains(&a.name) && !jobs.iter().any(|j| j.variant == a.name))
-        {
-            return Err(Error::config(format!(
-                "{origin}: variant {} needs {}, which no cell of this grid has ({env} at levels {}); drop it from the variants",
-                arm.name,
-                arm.applies.needs(),
-                cfg.levels
-                    .iter()
-                    .map(|l| l.to_string())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            )));
-        }
+        named_arms_have_cells(&cfg, what, &jobs)
+            .map_err(|e| Error::config(format!("{origin}: {e}")))?;
         if cfg.mpc_baseline && !env.has_model() {
             return Err(Error::config(format!(
                 "{origin}: mpc_baseline needs a task with a model, and {env} has none"

@@ -3,9 +3,10 @@
 //! figure. Each finished run leaves `result.csv` in its directory, so an interrupted ablation
 //! resumes without redoing finished runs.
 //!
-//! [`grid`] defines grids and plans their runs, [`run`] runs them here and [`slurm`] on a
+//! [`grid`] defines grids and plans their runs (their arms in `arms`), [`run`] runs them here and [`slurm`] on a
 //! cluster, [`report`] summarises them.
 
+mod arms;
 pub mod grid;
 pub mod report;
 pub mod run;

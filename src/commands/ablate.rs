@@ -26,6 +26,30 @@ pub fn run(cli: &Cli, a: &AblateArgs) -> Result<()> {
     if jobs_n == 0 || jobs_n > 1024 {
         bail!("--jobs must be between 1 and 1024 (got {jobs_n})");
     }
+    // Flags that would do nothing here are mistakes, not defaults.
+    if cli.seed.is_some() {
+        bail!(
+            "--seed does not apply to ablate: a grid runs seeds 0 to seeds-1; set how many with --seeds"
+        );
+    }
+    let slurm_flag = [
+        (a.max_parallel.is_some(), "--max-parallel"),
+        (a.slurm_warning.is_some(), "--slurm-warning"),
+        (!a.slurm_opt.is_empty(), "--slurm-opt"),
+    ]
+    .into_iter()
+    .find(|(set, _)| *set);
+    if let Some((_, flag)) = slurm_flag
+        && a.launcher != Some(Launcher::Slurm)
+    {
+        bail!("{flag} applies to the Slurm launcher only; add --launcher slurm or drop it");
+    }
+    if smode::rundir::is_run_dir(&cli.runs_dir()) {
+        bail!(
+            "--out {} is a run's directory; --out takes the directory that holds runs and grids (e.g. its parent)",
+            cli.runs_dir().display()
+        );
+    }
     let grid = Grid::resolve(&req, &cli.runs_dir())?;
     grid.check_directory()?;
     if let Some(i) = a.cell {
@@ -158,7 +182,8 @@ fn run_cell(cli: &Cli, grid: &Grid, index: usize) -> Result<()> {
 /// `--launcher slurm`: submit the cells that are neither finished nor queued.
 fn submit(a: &AblateArgs, grid: &Grid) -> Result<()> {
     slurm::sbatch_available()?;
-    if a.max_parallel == 0 {
+    let max_parallel = a.max_parallel.unwrap_or(16);
+    if max_parallel == 0 {
         bail!("--max-parallel must be at least 1");
     }
     let cells = slurm::to_submit(grid)?;
@@ -182,9 +207,9 @@ fn submit(a: &AblateArgs, grid: &Grid) -> Result<()> {
     )?;
     slurm::Plan::of(grid).write(&grid.out)?;
     let how = slurm::Submit {
-        max_parallel: a.max_parallel,
+        max_parallel,
         options: grid.cfg.slurm.iter().chain(&a.slurm_opt).cloned().collect(),
-        signal_s: a.slurm_warning,
+        signal_s: a.slurm_warning.unwrap_or(120),
         command: cell_command()?,
         chdir: std::env::current_dir().context("cannot read the working directory")?,
     };

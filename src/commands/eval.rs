@@ -32,6 +32,11 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
         }
         return controller(cli, a, c);
     }
+    if let Some(env) = a.env {
+        anyhow::bail!(
+            "--env {env} names the task of --controller; a trained run is evaluated on its own task, drop --env"
+        );
+    }
     let (dir, newest) = match &a.run {
         Some(d) => (d.clone(), false),
         None => (newest_run(&cli.runs_dir())?, true),
@@ -168,6 +173,20 @@ fn write_results(
 fn controller(cli: &Cli, a: &EvalArgs, name: &str) -> Result<()> {
     if name != "mpc" {
         anyhow::bail!("unknown controller '{name}'; valid: mpc");
+    }
+    // Each of these is about a trained run: with a controller it would do nothing.
+    let run_flag = [
+        (a.run.is_some(), "--run"),
+        (a.checkpoint != "last", "--checkpoint"),
+        (a.stateless, "--stateless"),
+        (a.noise_kind.is_some(), "--noise-kind"),
+    ]
+    .into_iter()
+    .find(|(set, _)| *set);
+    if let Some((_, flag)) = run_flag {
+        anyhow::bail!(
+            "{flag} is about a trained run; --controller evaluates a controller instead, drop one of them"
+        );
     }
     let Some(env) = a.env else {
         anyhow::bail!("--controller mpc needs --env <task>, e.g. --env vehicle-dlc");

@@ -2,7 +2,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 
-use smode::rundir::{CONFIG_FILE, create_run_dir, now_secs, utc_stamp, write_atomic};
+use smode::rundir::{CONFIG_FILE, create_run_dir, is_run_dir, now_secs, utc_stamp, write_atomic};
 use smode::scenario::Scenario;
 use smode::trainer::{self, TrainOptions};
 
@@ -35,6 +35,9 @@ pub fn run(cli: &Cli, a: &TrainArgs) -> Result<()> {
     flag("noise.kind", a.noise_kind.map(|k| k.to_string()));
     flag("seed", cli.seed.map(|s| s.to_string()));
     flag("num_envs", a.num_envs.map(|n| n.to_string()));
+    if a.steps == Some(0) {
+        bail!("--steps must be at least 1");
+    }
     if let Some(dir) = &a.resume {
         return resume(cli, a, dir, &overrides);
     }
@@ -56,6 +59,12 @@ pub fn run(cli: &Cli, a: &TrainArgs) -> Result<()> {
             utc_stamp(now_secs())
         ),
     };
+    if is_run_dir(&cli.runs_dir()) {
+        bail!(
+            "--out {} is a run's directory; --out takes the directory that holds runs (e.g. its parent), and --resume continues a run",
+            cli.runs_dir().display()
+        );
+    }
     let dir = create_run_dir(&cli.runs_dir(), &base).with_context(|| {
         format!(
             "cannot create a run directory under {}; pass a writable --out",

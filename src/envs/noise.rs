@@ -133,7 +133,7 @@ fn level_error(got: &str, task: Option<(EnvKind, [f64; 2])>) -> String {
         None => "level1 or level2 (the task's default levels)".to_string(),
     };
     format!(
-        "noise level must be a finite number >= 0, {names} (got '{got}'); use e.g. --noise 0.1 or --noise level2"
+        "noise level must be a finite number >= 0, {names} (got '{got}'); use e.g. 0.1 or level2"
     )
 }
 

@@ -95,7 +95,7 @@ corpus! {
             &["eval", "--run", "runs/lqr"],
             &[
                 "last.safetensors is corrupted (checksum mismatch)",
-                "use best.safetensors",
+                "evaluate best.safetensors instead (smode eval --checkpoint best)",
             ],
         ),
         |w| flip_bit(w, LAST),
@@ -105,7 +105,7 @@ corpus! {
             &["eval", "--run", "runs/lqr", "--checkpoint", "best"],
             &[
                 "best.safetensors is corrupted (checksum mismatch)",
-                "use last.safetensors",
+                "evaluate last.safetensors instead (smode eval --checkpoint last)",
             ],
         ),
         |w| flip_bit(w, BEST),
