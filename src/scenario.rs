@@ -244,6 +244,7 @@ impl Scenario {
         if self.algo() == AlgoKind::Infadp {
             crate::algos::infadp::check_loop_noise(
                 self.infadp.loop_noise_penalty,
+                self.infadp.loop_motion_penalty,
                 self.noise.level,
                 self.env_config.obs_filter.is_some(),
             )?;

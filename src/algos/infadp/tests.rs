@@ -1,6 +1,7 @@
 //! INFADP's unit tests: the K network's learning rate, rollout noise, the penalty warm-up,
 //! the stored rollout state, the state-reading critic and the closed-loop noise penalty.
 use super::*;
+use crate::algos::settings::ActorState;
 use crate::envs::lqr::{LqrConfig, LqrModel};
 use candle_core::Device;
 
@@ -356,8 +357,9 @@ fn loop_noise_is_the_action_distance_to_the_clean_twin() {
     let b = perturbed_batch();
     let got = a.rollout(&b.state, &b.obs, None, true).unwrap();
     let got = got
-        .loop_noise
+        .twin
         .expect("the twin ran")
+        .loop_noise
         .to_scalar::<f32>()
         .unwrap();
     let noisy = a.actor.forward(&b.obs, None, false).unwrap().params;
@@ -389,8 +391,9 @@ fn loop_noise_vanishes_when_the_rollout_sees_no_noise() {
         let l = |a: &mut Infadp, b: &Batch| {
             a.rollout(&b.state, &b.obs, None, true)
                 .unwrap()
-                .loop_noise
+                .twin
                 .unwrap()
+                .loop_noise
                 .to_scalar::<f32>()
                 .unwrap()
         };
@@ -404,7 +407,7 @@ fn loop_noise_vanishes_when_the_rollout_sees_no_noise() {
         assert!(
             a.rollout(&b.state, &b.obs, None, false)
                 .unwrap()
-                .loop_noise
+                .twin
                 .is_none()
         );
     }
@@ -422,8 +425,9 @@ fn the_loop_noise_penalty_lowers_the_loop_noise() {
         let l0 = a
             .rollout(&b.state, &b.obs, None, true)
             .unwrap()
-            .loop_noise
+            .twin
             .unwrap()
+            .loop_noise
             .to_scalar::<f32>()
             .unwrap();
         for _ in 0..40 {
@@ -432,8 +436,9 @@ fn the_loop_noise_penalty_lowers_the_loop_noise() {
         let l1 = a
             .rollout(&b.state, &b.obs, None, true)
             .unwrap()
-            .loop_noise
+            .twin
             .unwrap()
+            .loop_noise
             .to_scalar::<f32>()
             .unwrap();
         (l0, l1, a)
@@ -493,4 +498,91 @@ fn the_loop_noise_penalty_is_refused_where_it_cannot_act() {
         .expect("an observation filter: refused")
         .to_string();
     assert!(e.contains("env_config.obs_filter"), "{e}");
+}
+
+fn motion_cfg(lambda: f64, forward_step: usize) -> InfadpConfig {
+    InfadpConfig {
+        loop_motion_penalty: lambda,
+        forward_step,
+        rollout_noise: false,
+        ..InfadpConfig::default()
+    }
+}
+
+fn loop_motion(a: &mut Infadp, b: &Batch) -> f32 {
+    a.rollout(&b.state, &b.obs, None, true)
+        .unwrap()
+        .twin
+        .expect("the twin ran")
+        .loop_motion
+        .to_scalar::<f32>()
+        .unwrap()
+}
+
+/// Two model steps: L_motion is mean_b ‖π(o_1^clean) − π(o_0^clean)‖₂ along the twin's own
+/// loop (o_0^clean the model's observation of s_0, s_1 the model's step under π's action),
+/// computed here from the actor and the model directly; noise on o_0 does not enter it.
+#[test]
+fn loop_motion_is_the_clean_loops_action_change() {
+    let nets = NetsConfig::default();
+    let mut a = lqr_agent(&motion_cfg(1.0, 2), NetKind::Mlp, &nets, &noise(0.2));
+    let b = batch();
+    let got = loop_motion(&mut a, &b);
+    assert_eq!(
+        got,
+        loop_motion(&mut a, &perturbed_batch()),
+        "o_0's noise entered"
+    );
+    let o0 = a.model.observe(&b.state).unwrap();
+    let a0 = a.actor.forward(&o0, None, false).unwrap().params;
+    let s1 = a.model.step(&b.state, &a0).unwrap().state;
+    let o1 = a.model.observe(&s1).unwrap();
+    let a1 = a.actor.forward(&o1, None, false).unwrap().params;
+    let d: Vec<f32> = (a1 - a0)
+        .unwrap()
+        .to_vec2::<f32>()
+        .unwrap()
+        .iter()
+        .map(|r| r.iter().map(|x| x * x).sum::<f32>().sqrt())
+        .collect();
+    let want = d.iter().sum::<f32>() / d.len() as f32;
+    assert!(want > 1e-4, "the loop should move the action ({want})");
+    assert!((got - want).abs() < 1e-5, "L_motion {got}, by hand {want}");
+}
+
+/// The penalty moves what it targets: actor steps weighted on L_motion lower it on a fixed
+/// batch, more than the same steps without it; the `loop_motion` column exists only when it is
+/// on; it needs no noise, but a noise-free twin (no observation filter), and a finite weight.
+#[test]
+fn the_loop_motion_penalty_lowers_the_loop_motion() {
+    let nets = NetsConfig::default();
+    let b = batch();
+    let after = |lambda: f64| {
+        let mut a = lqr_agent(&motion_cfg(lambda, 5), NetKind::Mlp, &nets, &noise(0.0));
+        let l0 = loop_motion(&mut a, &b);
+        for _ in 0..40 {
+            a.update(&b).unwrap();
+        }
+        (l0, loop_motion(&mut a, &b), a)
+    };
+    let (l0, on, a) = after(100.0);
+    let (_, off, plain) = after(0.0);
+    assert!(
+        on < 0.5 * l0,
+        "40 penalised steps took L_motion from {l0} to {on}"
+    );
+    assert!(on < off, "with the penalty {on}, without {off}");
+    assert!(a.metric_columns().names().contains(&"loop_motion"));
+    assert!(!a.metric_columns().names().contains(&"loop_noise"));
+    assert!(!plain.metric_columns().names().contains(&"loop_motion"));
+    for bad in [-1.0, f64::NAN, f64::INFINITY] {
+        let e = motion_cfg(bad, 5).validate().unwrap_err();
+        assert!(e.contains("infadp.loop_motion_penalty"), "{e}");
+    }
+    let e = check_loop_noise(0.0, 1.0, 0.2, true).unwrap_err();
+    assert!(
+        e.contains("loop_motion_penalty") && e.contains("env_config.obs_filter"),
+        "{e}"
+    );
+    assert!(check_loop_noise(0.0, 1.0, 0.0, false).is_ok());
 }
