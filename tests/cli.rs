@@ -900,6 +900,22 @@ fn the_loop_noise_penalty_trains_and_logs_its_value() {
     assert!(!cfg.contains("loop_noise_penalty"), "{cfg}");
     let rows = read_csv(&plain.join("progress.csv"));
     assert!(!rows[0].contains_key("loop_noise"), "{:?}", rows[0]);
+    assert!(!cfg.contains("loop_motion_penalty"), "{cfg}");
+    assert!(!rows[0].contains_key("loop_motion"), "{:?}", rows[0]);
+    // The motion penalty alone, without noise: its own key and column, not the noise one's.
+    let mut motion: Vec<&str> = short.iter().copied().filter(|a| *a != "0.1").collect();
+    motion.retain(|a| *a != "--noise");
+    motion.extend(["--set", "infadp.loop_motion_penalty=1"]);
+    let (_tmp3, dir) = lqr_run("smode", &motion);
+    let cfg = std::fs::read_to_string(dir.join("config.yaml")).unwrap();
+    assert!(cfg.contains("loop_motion_penalty: 1"), "{cfg}");
+    assert!(!cfg.contains("loop_noise_penalty"), "{cfg}");
+    let rows = read_csv(&dir.join("progress.csv"));
+    assert!(
+        rows.iter().any(|r| f(r, "loop_motion") > 0.0),
+        "no positive loop_motion in {rows:?}"
+    );
+    assert!(!rows[0].contains_key("loop_noise"), "{:?}", rows[0]);
 }
 
 #[test]
