@@ -293,7 +293,11 @@ impl<'a> Trainer<'a> {
             None => self.refill_replay(),
         }
         let best = s.best_tar.unwrap_or(f64::NEG_INFINITY);
-        self.rec.resume(s.step, best, s.wall_s)
+        // An evaluation is due at every multiple of `eval.interval` (and at the budget's end,
+        // which a resumed run has not reached).
+        let interval = self.sc.eval.interval;
+        let expect_rows = interval > 0 && s.step >= interval;
+        self.rec.resume(s.step, expect_rows, best, s.wall_s)
     }
 
     /// The buffer saved with the checkpoint at this step.

@@ -412,8 +412,9 @@ fn resume_refuses_changes_and_finished_runs() {
         before,
         "a refused resume must not touch the run"
     );
-    // A damaged progress.csv (emptied, a row cut short, another header) is refused before the
-    // raised budget reaches config.yaml: the run's files stay as they were.
+    // A damaged progress.csv (emptied, a row cut short, another header, gone though the run
+    // evaluated) is refused before the raised budget reaches config.yaml: the run's files stay
+    // as they were.
     let config = std::fs::read(cwd.join("runs/r/config.yaml")).unwrap();
     let text = String::from_utf8(before.clone()).unwrap();
     let header = text.lines().next().unwrap();
@@ -437,6 +438,10 @@ fn resume_refuses_changes_and_finished_runs() {
             damaged
         );
     }
+    std::fs::remove_file(cwd.join("runs/r/progress.csv")).unwrap();
+    one_line_error(&["--steps", "800", "--quiet"], "progress.csv is missing");
+    assert_eq!(std::fs::read(cwd.join("runs/r/config.yaml")).unwrap(), config);
+    assert!(!cwd.join("runs/r/progress.csv").exists());
     std::fs::write(cwd.join("runs/r/progress.csv"), &before).unwrap();
     // Without a saved buffer the run still continues (refilling the buffer first).
     let o = smode(

@@ -79,11 +79,13 @@ impl ProgressLog {
     /// The rows of an interrupted run up to `step`; later rows (evaluated after the checkpoint
     /// the run resumes from) are dropped, so no step appears twice. A file written with or
     /// without the stateless columns keeps its own layout (runs from before they existed resume).
-    pub fn resume(&mut self, step: u64) -> Result<()> {
+    /// `expect_rows`: the run evaluated at least once before `step`, so its file exists.
+    pub fn resume(&mut self, step: u64, expect_rows: bool) -> Result<()> {
         let path = &self.path;
         // Absent is a run stopped before its first row (with `eval.interval: 0` that is the
-        // end); smode never leaves the file empty or a row cut short (rows are written whole,
-        // atomically), so either is damage, and resuming would build on it.
+        // end), and damage once a row was due; smode never leaves the file empty or a row cut
+        // short (rows are written whole, atomically), so either is damage, and resuming would
+        // build on it.
         let damaged = |what: String| {
             Error::config(format!(
                 "{} {what}; restore it from a copy, or start the run again without --resume",
@@ -93,6 +95,11 @@ impl ProgressLog {
         let text = match std::fs::read_to_string(path) {
             Ok(t) if t.trim().is_empty() => return Err(damaged("is empty".into())),
             Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound && expect_rows => {
+                return Err(damaged(format!(
+                    "is missing, though the run evaluated before step {step}"
+                )));
+            }
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
             Err(source) => {
                 let path = path.clone();
@@ -226,8 +233,15 @@ impl Recorder {
     }
 
     /// Continue an interrupted run: its rows up to `step`, its best TAR and its clock.
-    pub fn resume(&mut self, step: u64, best_tar: f64, wall_s: f64) -> Result<()> {
-        self.log.resume(step)?;
+    /// `expect_rows` as [`ProgressLog::resume`].
+    pub fn resume(
+        &mut self,
+        step: u64,
+        expect_rows: bool,
+        best_tar: f64,
+        wall_s: f64,
+    ) -> Result<()> {
+        self.log.resume(step, expect_rows)?;
         self.best_tar = best_tar;
         self.start = Instant::now()
             .checked_sub(Duration::from_secs_f64(wall_s.max(0.0)))
