@@ -440,7 +440,10 @@ fn resume_refuses_changes_and_finished_runs() {
     }
     std::fs::remove_file(cwd.join("runs/r/progress.csv")).unwrap();
     one_line_error(&["--steps", "800", "--quiet"], "progress.csv is missing");
-    assert_eq!(std::fs::read(cwd.join("runs/r/config.yaml")).unwrap(), config);
+    assert_eq!(
+        std::fs::read(cwd.join("runs/r/config.yaml")).unwrap(),
+        config
+    );
     assert!(!cwd.join("runs/r/progress.csv").exists());
     std::fs::write(cwd.join("runs/r/progress.csv"), &before).unwrap();
     // Without a saved buffer the run still continues (refilling the buffer first).

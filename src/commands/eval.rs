@@ -47,6 +47,15 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
         .noise
         .with_overrides(a.noise_kind, a.noise.as_deref(), run.scenario.env)
         .map_err(anyhow::Error::msg)?;
+    let leaf = leaf(&noise, &a.checkpoint, a.stateless) + &filters.suffix();
+    let out_dir = dir.join("eval").join(leaf);
+    if let Some(file) = out_dir.ancestors().find(|p| p.is_file()) {
+        anyhow::bail!(
+            "cannot write {}: {} is a file, not a directory; move it out of the way",
+            out_dir.display(),
+            file.display()
+        );
+    }
     // After every check that can fail, so a failure stays one line.
     if newest {
         eprintln!(
@@ -57,8 +66,6 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
     }
     let seed = cli.seed.unwrap_or(run.scenario.seed);
     let (ev, filter) = evaluate_run(&run, a, noise.clone(), seed, &filters)?;
-    let leaf = leaf(&noise, &a.checkpoint, a.stateless) + &filters.suffix();
-    let out_dir = dir.join("eval").join(leaf);
     write_results(&run, &out_dir, &noise, &ev, filter.as_ref(), &filters)?;
     println!(
         "eval {}  noise {} {}  episodes {}  TAR {:.3} ± {:.3}  fluctuation {:.5} ± {:.5}  -> {}",

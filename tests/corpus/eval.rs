@@ -83,6 +83,13 @@ corpus! {
         ),
         |w| write(w, LAST, ""),
     ),
+    eval_results_folder_is_a_file: with(
+        case(
+            &["eval", "--run", "runs/lqr"],
+            &["runs/lqr/eval is a file, not a directory; move it out of the way"],
+        ),
+        |w| write(w, "runs/lqr/eval", "not a folder"),
+    ),
     eval_garbage_checkpoint: with(
         case(
             &["eval", "--run", "runs/lqr"],
