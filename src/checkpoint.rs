@@ -255,7 +255,9 @@ pub fn check_header(
         if &got != v {
             return Err(Error::Checkpoint {
                 path: path.to_path_buf(),
-                msg: format!("was made for {k} = {got}, but this run has {k} = {v}"),
+                msg: format!(
+                    "was made for {k} = {got}, but this run has {k} = {v}: config.yaml and the checkpoint are of two different runs; put back the run's own one, or retrain"
+                ),
             });
         }
     }
