@@ -73,8 +73,9 @@ pub struct AblateArgs {
     #[arg(long, value_parser = KindParser::<EnvKind>::new())]
     pub env: Option<EnvKind>,
     /// regularisers (paper Fig. 3), spectral-norm (paper Table 4), nets (paper Table 1: MLP,
-    /// SmODE, LipsNet, LTC), table3, td3, or smoothing (MLP, MLP + CAPS, MLP + action filter,
-    /// LipsNet, SmODE, with the return–smoothness front); default: the grid file's what, else
+    /// SmODE, LipsNet, LTC), table3, td3, or smoothing (the MLP plain, with CAPS or Grad-CAPS,
+    /// with action or observation filters, with INFADP's loop noise penalty; LipsNet,
+    /// LipsNet++, SmODE; with the return–smoothness front); default: the grid file's what, else
     /// regularisers.
     #[arg(long, value_parser = KindParser::<What>::new())]
     pub what: Option<What>,
