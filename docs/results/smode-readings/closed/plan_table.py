@@ -5,11 +5,13 @@ SmODE setting, TAR / fluctuation, gain at once / sustained, closed ÷ open / G_2
 run's noise and at 0, fluctuation at noise 0 and layer 1's τ; then the means. Reads
 closed-plan<P>.csv, traces-plan<P>/<run>/gaussian-0.2/noise-response-summary.csv and
 plan<P>-runs/<run>/eval/gaussian-0.2/eval.csv. Standard library only.
-Usage: plan_table.py PLAN MLP_SETTING SMODE_SETTING   (run from this folder)"""
+Usage: plan_table.py PLAN MLP_SETTING SMODE_SETTING [FIRST_SEED]   (run from this folder; seeds
+FIRST_SEED to FIRST_SEED + 4, default 0)"""
 import csv
 import sys
 
 plan, mlp, smode = sys.argv[1:4]
+first = int(sys.argv[4]) if len(sys.argv) > 4 else 0
 rows = {(r["setting"], r["seed"]): r for r in csv.DictReader(open(f"closed-plan{plan}.csv"))}
 
 
@@ -33,7 +35,7 @@ def ratio(r):
 
 
 means = {"mt": [], "mf": [], "st": [], "sf": [], "s0": [], "tau": []}
-for seed in range(5):
+for seed in range(first, first + 5):
     m, s = rows[(mlp, str(seed))], rows[(smode, str(seed))]
     ms, ss = summary(mlp, seed), summary(smode, seed)
     tau = ev(smode, seed).get("tau_steps_l1", "nan")
