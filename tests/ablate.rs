@@ -250,7 +250,7 @@ fn reduced_smoothing_grid_end_to_end() {
     let o = smode(&args, tmp.path());
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let dir = tmp.path().join("out/ablation-lqr-smoothing");
-    let arms: [(&str, &[&str]); 11] = [
+    let arms: [(&str, &[&str]); 13] = [
         ("mlp", &["net: mlp\n"]),
         (
             "mlp-caps0.1",
@@ -271,19 +271,39 @@ fn reduced_smoothing_grid_end_to_end() {
         ("lipsnet", &["net: lipsnet\n"]),
         ("lipsnet-pp", &["net: lipsnet-pp\n"]),
         ("smode", &["net: smode\n"]),
+        (
+            "mlp-loop1-motion1",
+            &[
+                "net: mlp\n",
+                "loop_noise_penalty: 1.0\n",
+                "loop_motion_penalty: 1.0\n",
+            ],
+        ),
+        (
+            "smode-loop1-motion1",
+            &[
+                "net: smode\n",
+                "loop_noise_penalty: 1.0\n",
+                "loop_motion_penalty: 1.0\n",
+            ],
+        ),
     ];
     let mut r = csv::Reader::from_path(dir.join("ablation.csv")).unwrap();
     let rows: Vec<csv::StringRecord> = r.records().map(|x| x.unwrap()).collect();
     // The loop noise penalty has nothing to respond to at noise 0: no run there.
-    assert_eq!(rows.len(), arms.len() * 2 - 1);
-    assert!(!dir.join("runs/mlp-loop1-noise0-s0").exists());
+    let loop_arms = arms.iter().filter(|(a, _)| a.contains("loop")).count();
+    assert_eq!(loop_arms, 3);
+    assert_eq!(rows.len(), arms.len() * 2 - loop_arms);
+    for (arm, _) in arms.iter().filter(|(a, _)| a.contains("loop")) {
+        assert!(!dir.join(format!("runs/{arm}-noise0-s0")).exists(), "{arm}");
+    }
     for (arm, settings) in arms {
         for level in ["0", "0.4"] {
             let n = rows
                 .iter()
                 .filter(|r| &r[0] == arm && &r[1] == level)
                 .count();
-            let planned = usize::from(arm != "mlp-loop1" || level != "0");
+            let planned = usize::from(!arm.contains("loop") || level != "0");
             assert_eq!(n, planned, "{arm} at {level}");
         }
         let cfg = std::fs::read_to_string(dir.join(format!("runs/{arm}-noise0.4-s0/config.yaml")))
@@ -293,11 +313,16 @@ fn reduced_smoothing_grid_end_to_end() {
             assert!(cfg.contains(s), "{arm} lacks {s:?}: {cfg}");
         }
         // Only the CAPS arms carry a CAPS block, only the filter arms a filter, only the loop
-        // arm the loop penalty.
+        // arms the loop penalties (the motion charge only where the arm names it).
         assert_eq!(cfg.contains("caps:"), arm.contains("caps"), "{arm}: {cfg}");
         assert_eq!(
             cfg.contains("loop_noise_penalty"),
             arm.contains("loop"),
+            "{arm}: {cfg}"
+        );
+        assert_eq!(
+            cfg.contains("loop_motion_penalty"),
+            arm.contains("motion"),
             "{arm}: {cfg}"
         );
         assert_eq!(

@@ -71,7 +71,24 @@ pub(super) fn smoothing_arms() -> Vec<Arm> {
         arm("lipsnet", &[("net", "lipsnet")]),
         arm("lipsnet-pp", &[("net", "lipsnet-pp")]),
         arm("smode", &[("net", "smode")]),
+        loop_motion("mlp-loop1-motion1", "mlp"),
+        loop_motion("smode-loop1-motion1", "smode"),
     ]
+}
+
+/// A net trained with both of INFADP's loop charges at CAPS' weight, λ_L = λ_M = 1 (the
+/// protocol of docs/results/smode-readings.md, plan 20): the same training for the MLP and for
+/// SmODE, so the pair compares the nets under it. λ_L needs noise, so the arm does too.
+fn loop_motion(name: &str, net: &str) -> Arm {
+    Arm {
+        name: name.to_string(),
+        sets: vec![
+            ("net", net.to_string()),
+            ("infadp.loop_noise_penalty", "1".into()),
+            ("infadp.loop_motion_penalty", "1".into()),
+        ],
+        applies: Applies::NoisyInfadp,
+    }
 }
 
 /// One arm per (task, net), named `<task>-<net>`, each with `extra` overrides.
