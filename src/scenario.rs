@@ -201,8 +201,18 @@ impl Scenario {
     /// A run's own `config.yaml` (resume, eval). One written before presets existed lacks
     /// `preset` and the settings added with it (`infadp.rollout_noise`, `<algo>.actor_state`);
     /// those runs trained under the literal protocol, so it fills them in.
+    ///
+    /// A saved file is complete: a key missing from it would silently take the task's default,
+    /// so one cut short (or not written by `smode train`) is refused (`check_saved_complete`).
     pub fn load_saved(path: &Path, overrides: &[(String, String)]) -> Result<Scenario> {
-        let has_preset = read_yaml(path)?.get("preset").is_some();
+        let saved = read_yaml(path)?;
+        check_saved_complete(&saved).map_err(|key| {
+            Error::config(format!(
+                "{} lacks `{key}`: it is cut short or was not written by smode train; restore the run's config.yaml or retrain",
+                path.display()
+            ))
+        })?;
+        let has_preset = saved.get("preset").is_some();
         if has_preset || overrides.iter().any(|(k, _)| k == "preset") {
             return Scenario::load(Some(path), overrides);
         }
@@ -436,6 +446,29 @@ pub fn builtin(env: EnvKind) -> Option<(&'static str, &'static str)> {
             Task::InvertedDoublePendulum => file!("inverted-double-pendulum-dsac.yaml"),
             Task::HalfCheetah | Task::InvertedPendulum | Task::Swimmer => None,
         },
+    }
+}
+
+/// The sections every `config.yaml` smode has written contains, in the order written (every
+/// run under docs/results and tests/ has them, the oldest included), and those of the last one,
+/// `eval`, so that a file cut at any line before its end lacks one of them.
+const SAVED_SECTIONS: [&str; 13] = [
+    "env", "net", "algo", "seed", "steps", "num_envs", "noise", "env_config", "nets", "infadp",
+    "dsac", "sac", "eval",
+];
+const SAVED_EVAL_KEYS: [&str; 3] = ["interval", "episodes", "stateless"];
+
+/// The first key a saved run's settings lack, as a dotted path. `preset`, written last, came
+/// later than the rest and no other key tells a file written before it from one cut just
+/// before it, so that one cut is read as an older run's (under the literal preset).
+fn check_saved_complete(v: &Value) -> std::result::Result<(), String> {
+    if let Some(k) = SAVED_SECTIONS.iter().find(|k| v.get(**k).is_none()) {
+        return Err(k.to_string());
+    }
+    let eval = v.get("eval").expect("checked above");
+    match SAVED_EVAL_KEYS.iter().find(|k| eval.get(**k).is_none()) {
+        Some(k) => Err(format!("eval.{k}")),
+        None => Ok(()),
     }
 }
 

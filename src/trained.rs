@@ -56,6 +56,12 @@ pub fn load_run_with(
         )));
     }
     let cfg_path = dir.join(rundir::CONFIG_FILE);
+    if cfg_path.exists() && !cfg_path.is_file() {
+        return Err(Error::config(format!(
+            "{} is not a file (a directory?); restore the run's config.yaml or retrain",
+            cfg_path.display()
+        )));
+    }
     if !cfg_path.is_file() {
         return Err(Error::config(format!(
             "{} has no {}; it is not an smode run directory",

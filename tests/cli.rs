@@ -421,6 +421,12 @@ fn impossible_values_are_rejected() {
         "noise level must be a finite number >= 0",
     );
     fails(&["train", "--noise", "NaN"], t.path(), "noise level");
+    // Finite but beyond any observation's scale: every observation, then the action, overflows.
+    fails(
+        &["train", "--noise", "1e300"],
+        t.path(),
+        "noise level 1e300 is beyond any observation's scale (at most 1e6)",
+    );
     fails(
         &["train", "--steps", "0"],
         t.path(),
@@ -578,11 +584,16 @@ fn unwritable_out_directory_is_reported() {
 
 #[test]
 fn missing_runs_and_checkpoints_are_reported() {
+    let (_tmp, trained_dir) = short_trained();
     let t = scratch();
     fails(&["eval", "--run", "runs/nope"], t.path(), "does not exist");
     fails(&["eval"], t.path(), "no finished run under runs");
     std::fs::create_dir_all(t.path().join("runs/half/checkpoints")).unwrap();
-    std::fs::write(t.path().join("runs/half/config.yaml"), "env: lqr\n").unwrap();
+    std::fs::copy(
+        trained_dir.join("config.yaml"),
+        t.path().join("runs/half/config.yaml"),
+    )
+    .unwrap();
     fails(
         &["eval", "--run", "runs/half"],
         t.path(),
@@ -801,6 +812,37 @@ fn mismatched_or_damaged_checkpoints_are_reported() {
         &["eval", "--run", "runs/net"],
         t.path(),
         "was made for net = mlp",
+    );
+    // A config.yaml cut short: every missing key would take the task's default.
+    let d = copy("cut");
+    let cfg = std::fs::read_to_string(d.join("config.yaml")).unwrap();
+    let at = cfg.find("\ndsac:").unwrap();
+    std::fs::write(d.join("config.yaml"), &cfg[..at + 1]).unwrap();
+    fails(
+        &["eval", "--run", "runs/cut"],
+        t.path(),
+        "config.yaml lacks `dsac`: it is cut short or was not written by smode train",
+    );
+    let at = cfg.find("  episodes:").unwrap();
+    std::fs::write(d.join("config.yaml"), &cfg[..at]).unwrap();
+    fails(
+        &["eval", "--run", "runs/cut"],
+        t.path(),
+        "config.yaml lacks `eval.episodes`",
+    );
+    fails(
+        &["train", "--resume", "runs/cut", "--steps", "4000"],
+        t.path(),
+        "config.yaml lacks `eval.episodes`",
+    );
+    // A directory where the file belongs.
+    let d = copy("dir");
+    std::fs::remove_file(d.join("config.yaml")).unwrap();
+    std::fs::create_dir(d.join("config.yaml")).unwrap();
+    fails(
+        &["eval", "--run", "runs/dir"],
+        t.path(),
+        "config.yaml is not a file (a directory?)",
     );
     // Truncated file.
     let d = copy("trunc");

@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 use serde_yaml_ng::Value;
 
 use crate::envs::mujoco::Task;
+use crate::envs::noise::MAX_LEVEL;
 use crate::envs::vehicle::RefPath;
 use crate::envs::{EnvConfig, EnvKind, LevelArg, NoiseKind};
 use crate::kind::Kind;
@@ -281,9 +282,6 @@ impl AblationConfig {
     }
 }
 
-/// The largest noise level a grid takes (observations are O(1)-scaled; GOPS' and the paper's
-/// levels are at most 0.6).
-const MAX_LEVEL: f64 = 1e6;
 
 #[derive(Debug, Clone)]
 pub struct Job {

@@ -137,10 +137,21 @@ fn level_error(got: &str, task: Option<(EnvKind, [f64; 2])>) -> String {
     )
 }
 
+/// The largest noise level smode takes: observations are O(1)-scaled and GOPS' and the
+/// paper's levels are at most 0.6, so a level beyond this is a typo, and one near f64's range
+/// turns every observation, and then the policy's action, into inf or NaN.
+pub const MAX_LEVEL: f64 = 1e6;
+
 impl NoiseSpec {
     pub fn validate(&self) -> std::result::Result<(), String> {
         if !self.level.is_finite() || self.level < 0.0 {
             return Err(level_error(&self.level.to_string(), None));
+        }
+        if self.level > MAX_LEVEL {
+            return Err(format!(
+                "noise level {:e} is beyond any observation's scale (at most {MAX_LEVEL:e}); use e.g. 0.1 or level2",
+                self.level
+            ));
         }
         Ok(())
     }

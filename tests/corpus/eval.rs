@@ -197,6 +197,35 @@ corpus! {
         ),
         |w| set_init_box(w, "1.0e200", "1.0e200"),
     ),
+    eval_config_cut_short: with(
+        // Cut at a line, the YAML still parses: every key after the cut would take the task's
+        // default.
+        case(
+            &["eval", "--run", "runs/lqr"],
+            &["config.yaml lacks `infadp`", "cut short", "restore the run's config.yaml"],
+        ),
+        |w| {
+            edit(w, CONFIG, |b| {
+                let t = String::from_utf8(b).unwrap();
+                t[..t.find("\ninfadp:").unwrap() + 1].as_bytes().to_vec()
+            })
+        },
+    ),
+    eval_config_is_a_directory: with(
+        case(
+            &["eval", "--run", "runs/lqr"],
+            &["config.yaml is not a file (a directory?)"],
+        ),
+        |w| {
+            std::fs::remove_file(w.join(CONFIG)).unwrap();
+            std::fs::create_dir(w.join(CONFIG)).unwrap();
+        },
+    ),
+    eval_absurd_noise: case(
+        // Finite, but every observation and then the action would overflow.
+        &["eval", "--run", "runs/lqr", "--noise", "1e300"],
+        &["noise level 1e300 is beyond any observation's scale"],
+    ),
     eval_malformed_config: with(
         case(
             &["eval", "--run", "runs/lqr"],
