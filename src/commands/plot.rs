@@ -15,6 +15,12 @@ pub fn run(cli: &Cli, a: &PlotArgs) -> Result<()> {
     let mut curves = Vec::new();
     for dir in &a.run {
         let csv = dir.join(PROGRESS_FILE);
+        if csv.exists() && !csv.is_file() {
+            bail!(
+                "{} is not a file (a directory?); move it out of the way",
+                csv.display()
+            );
+        }
         if !csv.is_file() {
             bail!(
                 "{} not found; pass --run <dir> of a training run",
@@ -39,7 +45,15 @@ pub fn run(cli: &Cli, a: &PlotArgs) -> Result<()> {
             a.carried_only,
         )?);
     }
-    smode::curves::draw(&curves, &out)?;
+    // The default figure goes into the run's directory; where that cannot be written, say
+    // how to put it elsewhere.
+    let drawn = smode::curves::draw(&curves, &out);
+    match drawn {
+        Err(e) if a.out.is_none() => {
+            bail!("{e}; pass --out FILE.png to write the figure elsewhere")
+        }
+        other => other?,
+    }
     if !cli.quiet {
         eprintln!("smode: wrote {}", out.display());
     }

@@ -36,6 +36,7 @@ mod ablate;
 mod eval;
 mod fluctuation;
 mod global;
+mod plot;
 mod rollout;
 mod train;
 
@@ -51,6 +52,7 @@ fn the_corpus_holds_every_case_once() {
         eval::NAMES,
         ablate::NAMES,
         fluctuation::NAMES,
+        plot::NAMES,
         rollout::NAMES,
     ]
     .concat();
