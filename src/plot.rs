@@ -34,8 +34,8 @@ const COLOURS: [RGBColor; 8] = [
     RGBColor(127, 127, 127),
 ];
 
-/// The line colours plus eight more, so each of a frontier's methods (the smoothing grid's ten
-/// arms, deployment rows and MPC) gets its own.
+/// The line colours plus eight more, so each of a frontier's methods (the smoothing grid's thirteen
+/// arms, two deployment rows and MPC) gets its own.
 const SCATTER_COLOURS: [RGBColor; 16] = [
     COLOURS[0],
     COLOURS[1],

@@ -450,17 +450,30 @@ pub fn builtin(env: EnvKind) -> Option<(&'static str, &'static str)> {
 }
 
 /// The sections every `config.yaml` smode has written contains, in the order written (every
-/// run under docs/results and tests/ has them, the oldest included), and those of the last one,
-/// `eval`, so that a file cut at any line before its end lacks one of them.
-const SAVED_SECTIONS: [&str; 13] = [
-    "env", "net", "algo", "seed", "steps", "num_envs", "noise", "env_config", "nets", "infadp",
-    "dsac", "sac", "eval",
+/// committed run's under docs/results, the oldest included), and the keys of the last one,
+/// `eval`, that every one has, so that a file cut at a line before `eval.episodes` lacks one.
+const SAVED_SECTIONS: [&str; 14] = [
+    "env",
+    "net",
+    "algo",
+    "seed",
+    "steps",
+    "num_envs",
+    "noise",
+    "env_config",
+    "nets",
+    "infadp",
+    "dsac",
+    "sac",
+    "td3",
+    "eval",
 ];
-const SAVED_EVAL_KEYS: [&str; 3] = ["interval", "episodes", "stateless"];
+const SAVED_EVAL_KEYS: [&str; 2] = ["interval", "episodes"];
 
-/// The first key a saved run's settings lack, as a dotted path. `preset`, written last, came
-/// later than the rest and no other key tells a file written before it from one cut just
-/// before it, so that one cut is read as an older run's (under the literal preset).
+/// The first key a saved run's settings lack, as a dotted path. `eval.stateless` and `preset`,
+/// written last, came later than the rest, and no other key tells a file written before them
+/// from one cut just before them, so such a cut is read as an older run's (which is how those
+/// runs trained: the literal preset).
 fn check_saved_complete(v: &Value) -> std::result::Result<(), String> {
     if let Some(k) = SAVED_SECTIONS.iter().find(|k| v.get(**k).is_none()) {
         return Err(k.to_string());

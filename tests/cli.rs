@@ -835,6 +835,18 @@ fn mismatched_or_damaged_checkpoints_are_reported() {
         t.path(),
         "config.yaml lacks `eval.episodes`",
     );
+    // A run saved before `eval.stateless` and `preset` existed ends at `eval.episodes`: it
+    // still loads (docs/results/mujoco/*.config.yaml are such files).
+    let d = copy("old");
+    let old: String = cfg
+        .lines()
+        .filter(|l| !l.starts_with("  stateless:") && !l.starts_with("preset:"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    assert!(old.len() < cfg.len() && !old.contains("preset:"), "{old}");
+    std::fs::write(d.join("config.yaml"), old).unwrap();
+    let o = smode(&["eval", "--run", "runs/old", "--episodes", "1"], t.path());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // A directory where the file belongs.
     let d = copy("dir");
     std::fs::remove_file(d.join("config.yaml")).unwrap();

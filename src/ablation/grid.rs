@@ -252,7 +252,7 @@ impl AblationConfig {
             _ => None,
         }) {
             return Err(format!(
-                "levels: {x:e} is beyond any observation's scale (at most {MAX_LEVEL:e})"
+                "levels: {x:e} is beyond any observation's scale (at most {MAX_LEVEL:e}); list levels like 0.1 or level2"
             ));
         }
         if let Some((i, l)) = self
@@ -281,7 +281,6 @@ impl AblationConfig {
         Ok(())
     }
 }
-
 
 #[derive(Debug, Clone)]
 pub struct Job {

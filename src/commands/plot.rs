@@ -49,7 +49,7 @@ pub fn run(cli: &Cli, a: &PlotArgs) -> Result<()> {
     // how to put it elsewhere.
     let drawn = smode::curves::draw(&curves, &out);
     match drawn {
-        Err(e) if a.out.is_none() => {
+        Err(e @ smode::Error::Write { .. }) if a.out.is_none() => {
             bail!("{e}; pass --out FILE.png to write the figure elsewhere")
         }
         other => other?,

@@ -93,6 +93,12 @@ fn resume(cli: &Cli, a: &TrainArgs, dir: &Path, overrides: &[(String, String)]) 
         bail!("--resume continues the run in its own directory; drop --name");
     }
     let cfg = dir.join(CONFIG_FILE);
+    if cfg.exists() && !cfg.is_file() {
+        bail!(
+            "--resume {}: its {CONFIG_FILE} is not a file (a directory?); restore the run's config.yaml or retrain",
+            dir.display()
+        );
+    }
     if !cfg.is_file() {
         bail!(
             "--resume {}: no {CONFIG_FILE} there; pass the directory of a run made by smode train",

@@ -22,9 +22,12 @@ corpus! {
         &["plot", "--run", "runs/lqr", "--out", "curves.svg"],
         &["--out", ".png"],
     ),
-    plot_out_over_config: case(
-        &["plot", "--run", "runs/lqr", "--out", CONFIG],
-        &["--out"],
+    plot_out_over_a_file_that_is_not_png: with(
+        case(
+            &["plot", "--run", "runs/lqr", "--out", "notes.png"],
+            &["notes.png exists and is not a PNG image", "give another path"],
+        ),
+        |w| write(w, "notes.png", "my notes"),
     ),
     plot_several_runs_without_out: case(
         &["plot", "--run", "runs/lqr", "--run", "runs/lqr"],
@@ -37,14 +40,7 @@ corpus! {
                 &["plot", "--run", "ro"],
                 &["cannot write ro/progress.png", "pass --out FILE.png"],
             ),
-            |w| {
-                read_only_run(w);
-                // The fixture's own figure would be overwritten in place (the file, not the
-                // directory, is then what blocks); remove it so the directory is what does.
-                set_mode(&w.join("ro"), 0o755);
-                let _ = std::fs::remove_file(w.join("ro/progress.png"));
-                set_mode(&w.join("ro"), 0o555);
-            },
+            read_only_run,
         )
     },
 }

@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# The mechanism behind the loop-motion arms' numbers (docs/results/smoothing.md, "Both loop
+# charges across the noise levels"): on every run of the grid's RUNS folder, `smode eval` over
+# 20 episodes from the last checkpoint at the run's own noise (SmODE also statelessly, which
+# adds the filter diagnostics: retention and τ per ODE layer), then the closed-loop noise
+# response of smode-readings' closed.sh at each LEVEL, its files copied into DEST.
+# Usage: measure.sh BIN RUNS DEST LEVEL...
+set -euo pipefail
+bin="$1"; runs="$2"; dest="$3"; shift 3
+here="$(cd "$(dirname "$0")" && pwd)"
+closed="$here/../../smode-readings/closed/closed.sh"
+for d in "$runs"/*/; do
+  d="${d%/}"; n="$(basename "$d")"
+  level="$(sed -E 's/.*-noise([0-9.]+)-s[0-9]+$/\1/' <<< "$n")"
+  [ -f "$d/eval/gaussian-$level/eval.csv" ] && continue
+  if [[ "$n" == smode-* ]]; then
+    "$bin" --quiet eval --run "$d" --episodes 20 --stateless > "$d/eval.log" 2>&1
+  fi
+  "$bin" --quiet eval --run "$d" --episodes 20 >> "$d/eval.log" 2>&1
+done
+for level in "$@"; do
+  bash "$closed" "$bin" "$runs" "$dest/closed-$level.csv" "$dest/traces" "$level"
+done

@@ -1,0 +1,68 @@
+#!/usr/bin/env python3
+"""The tables of docs/results/smoothing.md, "Both loop charges across the noise levels": per
+noise level, the grid's mlp-loop1-motion1 and smode-loop1-motion1 runs seed by seed (TAR and
+fluctuation from each run's result.csv; SmODE's stateless TAR and layer-1 τ from its `smode
+eval` at the run's noise; the noise-free closed loop's G_20 ÷ peak from measure.sh's
+closed-<level>.csv, near 0 where a perturbation dies out, near 1 where the loop oscillates on its
+own), then the means, beside the plain mlp and smode arms of the committed grid
+(../ablation.csv). Standard library only.
+Usage: table.py RUNS HERE LEVEL...   (HERE: the folder holding closed-<level>.csv)"""
+import csv
+import os
+import statistics as st
+import sys
+
+runs, here, levels = sys.argv[1], sys.argv[2], sys.argv[3:]
+MLP, SMODE = "mlp-loop1-motion1", "smode-loop1-motion1"
+plain = {}
+for r in csv.DictReader(open(os.path.join(here, "..", "ablation.csv"))):
+    plain.setdefault((r["variant"], float(r["noise"])), []).append(
+        (float(r["tar"]), float(r["fluctuation"])))
+
+
+def f(x, d=2):
+    return f"{x:.{d}f}".replace("-", "−")
+
+
+def result(arm, level, seed):
+    p = os.path.join(runs, f"{arm}-noise{level}-s{seed}", "result.csv")
+    r = next(csv.DictReader(open(p)))
+    return float(r["tar"]), float(r["fluctuation"])
+
+
+def ev(arm, level, seed):
+    p = os.path.join(runs, f"{arm}-noise{level}-s{seed}", "eval", f"gaussian-{level}", "eval.csv")
+    return next(csv.DictReader(open(p)))
+
+
+for level in levels:
+    closed = {(r["setting"], int(r["seed"])): r
+              for r in csv.DictReader(open(os.path.join(here, f"closed-{level}.csv")))}
+    print(f"\nnoise {level}\n")
+    print("| seed | MLP + both: TAR / fluct / G_20÷peak (no noise) | SmODE + both: TAR / fluct / G_20÷peak (no noise) | stateless TAR | τ L1 |")
+    print("|---|---|---|---|---|")
+    m_all, s_all, taus = [], [], []
+    for seed in range(5):
+        m, s = result(MLP, level, seed), result(SMODE, level, seed)
+        e = ev(SMODE, level, seed)
+        cm = closed[(f"{MLP}-noise{level}", seed)]
+        cs = closed[(f"{SMODE}-noise{level}", seed)]
+        tau = float(e["tau_steps_l1"])
+        m_all.append(m)
+        s_all.append(s)
+        taus.append(tau)
+        print(f"| {seed} | {f(m[0])} / {f(m[1], 3)} / {float(cm['closed_lag20_over_peak_noise0']):.2g} "
+              f"| {f(s[0])} / {f(s[1], 3)} / {float(cs['closed_lag20_over_peak_noise0']):.2g} "
+              f"| {f(float(e['tar_stateless_mean']), 1)} | {f(tau)} |")
+    mt, mf = st.mean(x[0] for x in m_all), st.mean(x[1] for x in m_all)
+    stt, sf = st.mean(x[0] for x in s_all), st.mean(x[1] for x in s_all)
+    print(f"| mean | {f(mt)} / {f(mf, 3)} | {f(stt)} / {f(sf, 3)} | | {f(st.mean(taus))} |")
+    line = (f"\nSmODE ÷ MLP fluctuation {sf / mf:.2f}, TAR gap {f(stt - mt)}, "
+            f"worst SmODE seed {f(min(x[0] for x in s_all))}, worst MLP seed {f(min(x[0] for x in m_all))}")
+    pm, ps = plain.get(("mlp", float(level))), plain.get(("smode", float(level)))
+    if pm and ps:
+        pmt, pmf = st.mean(x[0] for x in pm), st.mean(x[1] for x in pm)
+        pst, psf = st.mean(x[0] for x in ps), st.mean(x[1] for x in ps)
+        line += (f"; plain arms (../ablation.csv): MLP {f(pmt)} / {f(pmf, 3)}, SmODE {f(pst)} / {f(psf, 3)}, "
+                 f"ratio {psf / pmf:.2f}")
+    print(line)
