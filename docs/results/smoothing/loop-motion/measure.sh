@@ -4,6 +4,7 @@
 # 20 episodes from the last checkpoint at the run's own noise (SmODE also statelessly, which
 # adds the filter diagnostics: retention and τ per ODE layer), then the closed-loop noise
 # response of smode-readings' closed.sh at each LEVEL, its files copied into DEST.
+# Runs the grid has not finished are left out; run it again once they are.
 # Usage: measure.sh BIN RUNS DEST LEVEL...
 set -euo pipefail
 bin="$1"; runs="$2"; dest="$3"; shift 3
@@ -12,6 +13,8 @@ closed="$here/../../smode-readings/closed/closed.sh"
 for d in "$runs"/*/; do
   d="${d%/}"; n="$(basename "$d")"
   level="$(sed -E 's/.*-noise([0-9.]+)-s[0-9]+$/\1/' <<< "$n")"
+  # A run counts once the grid has finished it (its result.csv), and is measured once.
+  [ -f "$d/result.csv" ] || continue
   [ -f "$d/eval/gaussian-$level/eval.csv" ] && continue
   if [[ "$n" == smode-* ]]; then
     "$bin" --quiet eval --run "$d" --episodes 20 --stateless > "$d/eval.log" 2>&1
