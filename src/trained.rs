@@ -2,7 +2,7 @@
 //! with the checkpoint's weights, for evaluation and figures.
 
 use std::collections::HashMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use candle_core::DType;
 use candle_nn::VarMap;
@@ -31,6 +31,36 @@ pub fn load_run(dir: &Path, which: &str) -> Result<TrainedRun> {
     load_run_with(dir, which, &[])
 }
 
+/// The path of a run directory's config.yaml, once `dir` is a directory holding that file.
+fn run_config(dir: &Path) -> Result<PathBuf> {
+    if !dir.is_dir() {
+        let what = if dir.exists() {
+            "is not a directory"
+        } else {
+            "does not exist"
+        };
+        return Err(Error::config(format!(
+            "run directory {} {what}; pass --run <dir> of a trained run",
+            dir.display()
+        )));
+    }
+    let path = dir.join(rundir::CONFIG_FILE);
+    if path.exists() && !path.is_file() {
+        return Err(Error::config(format!(
+            "{} is not a file (a directory?); restore the run's config.yaml or retrain",
+            path.display()
+        )));
+    }
+    if !path.is_file() {
+        return Err(Error::config(format!(
+            "{} has no {}; it is not an smode run directory",
+            dir.display(),
+            rundir::CONFIG_FILE
+        )));
+    }
+    Ok(path)
+}
+
 /// [`load_run`] with `--set`-style overrides applied on top of the run's config.yaml, for
 /// settings that change how the same weights act (e.g. `nets.smode.reset_state_every_step`).
 /// An override that changes a shape fails the checkpoint load with its usual message.
@@ -44,32 +74,7 @@ pub fn load_run_with(
             "--checkpoint {which}: use last or best"
         )));
     }
-    if !dir.is_dir() {
-        let what = if dir.exists() {
-            "is not a directory"
-        } else {
-            "does not exist"
-        };
-        return Err(Error::config(format!(
-            "run directory {} {what}; pass --run <dir> of a trained run",
-            dir.display()
-        )));
-    }
-    let cfg_path = dir.join(rundir::CONFIG_FILE);
-    if cfg_path.exists() && !cfg_path.is_file() {
-        return Err(Error::config(format!(
-            "{} is not a file (a directory?); restore the run's config.yaml or retrain",
-            cfg_path.display()
-        )));
-    }
-    if !cfg_path.is_file() {
-        return Err(Error::config(format!(
-            "{} has no {}; it is not an smode run directory",
-            dir.display(),
-            rundir::CONFIG_FILE
-        )));
-    }
-    let scenario = Scenario::load_saved(&cfg_path, overrides)?;
+    let scenario = Scenario::load_saved(&run_config(dir)?, overrides)?;
     let path = dir
         .join(rundir::CHECKPOINT_DIR)
         .join(format!("{which}.safetensors"));
