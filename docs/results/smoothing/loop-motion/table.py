@@ -15,7 +15,7 @@ import sys
 runs, here, levels = sys.argv[1], sys.argv[2], sys.argv[3:]
 MLP, SMODE = "mlp-loop1-motion1", "smode-loop1-motion1"
 plain = {}
-for r in csv.DictReader(open(os.path.join(here, "..", "ablation.csv"))):
+for r in csv.DictReader(open(os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "ablation.csv"))):
     plain.setdefault((r["variant"], float(r["noise"])), []).append(
         (float(r["tar"]), float(r["fluctuation"])))
 
