@@ -6,13 +6,16 @@ eval` at the run's noise; the noise-free closed loop's G_20 ÷ peak from measure
 closed-<level>.csv, near 0 where a perturbation dies out, near 1 where the loop oscillates on its
 own), then the means, beside the plain mlp and smode arms of the committed grid
 (../ablation.csv). Standard library only.
-Usage: table.py RUNS HERE LEVEL...   (HERE: the folder holding closed-<level>.csv)"""
+Where RUNS holds the plain arms' runs too (`mlp-noise<level>-s<k>`, `smode-…`), those are the
+plain columns instead.
+Usage: table.py RUNS HERE KIND LEVEL...   (HERE: the folder holding closed-<level>.csv; KIND:
+gaussian or uniform)"""
 import csv
 import os
 import statistics as st
 import sys
 
-runs, here, levels = sys.argv[1], sys.argv[2], sys.argv[3:]
+runs, here, kind, levels = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4:]
 MLP, SMODE = "mlp-loop1-motion1", "smode-loop1-motion1"
 plain = {}
 for r in csv.DictReader(open(os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "ablation.csv"))):
@@ -31,7 +34,7 @@ def result(arm, level, seed):
 
 
 def ev(arm, level, seed):
-    p = os.path.join(runs, f"{arm}-noise{level}-s{seed}", "eval", f"gaussian-{level}", "eval.csv")
+    p = os.path.join(runs, f"{arm}-noise{level}-s{seed}", "eval", f"{kind}-{level}", "eval.csv")
     return next(csv.DictReader(open(p)))
 
 
@@ -60,9 +63,14 @@ for level in levels:
     line = (f"\nSmODE ÷ MLP fluctuation {sf / mf:.2f}, TAR gap {f(stt - mt)}, "
             f"worst SmODE seed {f(min(x[0] for x in s_all))}, worst MLP seed {f(min(x[0] for x in m_all))}")
     pm, ps = plain.get(("mlp", float(level))), plain.get(("smode", float(level)))
+    source = "../ablation.csv"
+    if os.path.isdir(os.path.join(runs, f"mlp-noise{level}-s0")):
+        pm = [result("mlp", level, k) for k in range(5)]
+        ps = [result("smode", level, k) for k in range(5)]
+        source = "same grid"
     if pm and ps:
         pmt, pmf = st.mean(x[0] for x in pm), st.mean(x[1] for x in pm)
         pst, psf = st.mean(x[0] for x in ps), st.mean(x[1] for x in ps)
-        line += (f"; plain arms (../ablation.csv): MLP {f(pmt)} / {f(pmf, 3)}, SmODE {f(pst)} / {f(psf, 3)}, "
+        line += (f"; plain arms ({source}): MLP {f(pmt)} / {f(pmf, 3)}, SmODE {f(pst)} / {f(psf, 3)}, "
                  f"ratio {psf / pmf:.2f}")
     print(line)
