@@ -8,17 +8,30 @@ own), then the means, beside the plain mlp and smode arms of the committed grid
 (../ablation.csv). Standard library only.
 Where RUNS holds the plain arms' runs too (`mlp-noise<level>-s<k>`, `smode-…`), those are the
 plain columns instead.
-Usage: table.py RUNS HERE KIND LEVEL...   (HERE: the folder holding closed-<level>.csv; KIND:
-gaussian or uniform)"""
+With `--arms MLP,SMODE` the two columns are other arms of RUNS (a grid whose `set:` gives the
+plain arms the charges, say), and `--plain CSV` takes the plain arms from another grid's
+ablation.csv.
+Usage: table.py RUNS HERE KIND LEVEL... [--arms MLP,SMODE] [--plain CSV]   (HERE: the folder
+holding closed-<level>.csv; KIND: gaussian or uniform)"""
 import csv
 import os
 import statistics as st
 import sys
 
-runs, here, kind, levels = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4:]
+args = sys.argv[1:]
 MLP, SMODE = "mlp-loop1-motion1", "smode-loop1-motion1"
+plain_csv = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "ablation.csv")
+if "--arms" in args:
+    i = args.index("--arms")
+    MLP, SMODE = args[i + 1].split(",")
+    del args[i:i + 2]
+if "--plain" in args:
+    i = args.index("--plain")
+    plain_csv = args[i + 1]
+    del args[i:i + 2]
+runs, here, kind, levels = args[0], args[1], args[2], args[3:]
 plain = {}
-for r in csv.DictReader(open(os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "ablation.csv"))):
+for r in csv.DictReader(open(plain_csv)):
     plain.setdefault((r["variant"], float(r["noise"])), []).append(
         (float(r["tar"]), float(r["fluctuation"])))
 
@@ -42,7 +55,7 @@ for level in levels:
     closed = {(r["setting"], int(r["seed"])): r
               for r in csv.DictReader(open(os.path.join(here, f"closed-{level}.csv")))}
     print(f"\nnoise {level}\n")
-    print("| seed | MLP + both: TAR / fluct / G_20÷peak (no noise) | SmODE + both: TAR / fluct / G_20÷peak (no noise) | stateless TAR | τ L1 |")
+    print(f"| seed | {MLP}: TAR / fluct / G_20÷peak (no noise) | {SMODE}: TAR / fluct / G_20÷peak (no noise) | stateless TAR | τ L1 |")
     print("|---|---|---|---|---|")
     m_all, s_all, taus = [], [], []
     for seed in range(5):
@@ -63,8 +76,8 @@ for level in levels:
     line = (f"\nSmODE ÷ MLP fluctuation {sf / mf:.2f}, TAR gap {f(stt - mt)}, "
             f"worst SmODE seed {f(min(x[0] for x in s_all))}, worst MLP seed {f(min(x[0] for x in m_all))}")
     pm, ps = plain.get(("mlp", float(level))), plain.get(("smode", float(level)))
-    source = "../ablation.csv"
-    if os.path.isdir(os.path.join(runs, f"mlp-noise{level}-s0")):
+    source = os.path.relpath(plain_csv, here)
+    if MLP != "mlp" and os.path.isdir(os.path.join(runs, f"mlp-noise{level}-s0")):
         pm = [result("mlp", level, k) for k in range(5)]
         ps = [result("smode", level, k) for k in range(5)]
         source = "same grid"
