@@ -10,8 +10,8 @@ Where RUNS holds the plain arms' runs too (`mlp-noise<level>-s<k>`, `smode-…`)
 plain columns instead.
 With `--arms MLP,SMODE` the two columns are other arms of RUNS (a grid whose `set:` gives the
 plain arms the charges, say), and `--plain CSV` takes the plain arms from another grid's
-ablation.csv.
-Usage: table.py RUNS HERE KIND LEVEL... [--arms MLP,SMODE] [--plain CSV]   (HERE: the folder
+ablation.csv; `--seeds K` takes seeds 0 to K−1 (default 5).
+Usage: table.py RUNS HERE KIND LEVEL... [--arms MLP,SMODE] [--plain CSV] [--seeds K]   (HERE: the folder
 holding closed-<level>.csv; KIND: gaussian or uniform)"""
 import csv
 import os
@@ -28,6 +28,11 @@ if "--arms" in args:
 if "--plain" in args:
     i = args.index("--plain")
     plain_csv = args[i + 1]
+    del args[i:i + 2]
+seeds = 5
+if "--seeds" in args:
+    i = args.index("--seeds")
+    seeds = int(args[i + 1])
     del args[i:i + 2]
 runs, here, kind, levels = args[0], args[1], args[2], args[3:]
 plain = {}
@@ -58,7 +63,7 @@ for level in levels:
     print(f"| seed | {MLP}: TAR / fluct / G_20÷peak (no noise) | {SMODE}: TAR / fluct / G_20÷peak (no noise) | stateless TAR | τ L1 |")
     print("|---|---|---|---|---|")
     m_all, s_all, taus = [], [], []
-    for seed in range(5):
+    for seed in range(seeds):
         m, s = result(MLP, level, seed), result(SMODE, level, seed)
         e = ev(SMODE, level, seed)
         cm = closed[(f"{MLP}-noise{level}", seed)]
@@ -78,8 +83,8 @@ for level in levels:
     pm, ps = plain.get(("mlp", float(level))), plain.get(("smode", float(level)))
     source = os.path.relpath(plain_csv, here)
     if MLP != "mlp" and os.path.isdir(os.path.join(runs, f"mlp-noise{level}-s0")):
-        pm = [result("mlp", level, k) for k in range(5)]
-        ps = [result("smode", level, k) for k in range(5)]
+        pm = [result("mlp", level, k) for k in range(seeds)]
+        ps = [result("smode", level, k) for k in range(seeds)]
         source = "same grid"
     if pm and ps:
         pmt, pmf = st.mean(x[0] for x in pm), st.mean(x[1] for x in pm)
