@@ -3,25 +3,28 @@
 //! filters, from `smode eval --action-filter` on the grid's own runs), drawn exactly as
 //! `smode ablate` draws a grid's `frontier.png`, with its Pareto-front lines.
 //!
-//!   cargo run --release --example frontier -- OUT.png ENV ablation.csv [more.csv ...] [--mpc mpc.csv]
+//!   cargo run --release --example frontier -- OUT.png ENV ablation.csv [more.csv ...]
+//!       [--suffix S grid.csv ...] [--mpc mpc.csv]
 //!
 //! Each CSV has the columns `variant, noise, seed, tar, fluctuation` (ablation.csv's; mpc.csv's
-//! rows are the MPC baseline). Prints the front per level.
+//! rows are the MPC baseline). `--suffix S` names the next file's variants `<variant>-S`, so a
+//! grid whose `set:` changed its arms (the same `mlp` and `smode` names, other training) stays
+//! apart from the grid it varies. Prints the front per level.
 
 use std::path::PathBuf;
 
 use smode::ablation::report::{frontier, fronts_md, summarise};
-use smode::ablation::{MPC, RunResult};
+use smode::ablation::{RunResult, MPC};
 use smode::envs::NoiseKind;
 
-fn read(path: &str, as_variant: Option<&str>) -> Result<Vec<RunResult>, String> {
+fn read(path: &str, label: impl Fn(String) -> String) -> Result<Vec<RunResult>, String> {
     let mut r = csv::Reader::from_path(path).map_err(|e| format!("{path}: {e}"))?;
     r.deserialize::<(String, f64, u64, f64, f64)>()
         .map(|row| {
             let (variant, level, seed, tar, fluctuation) =
                 row.map_err(|e| format!("{path}: {e}"))?;
             Ok(RunResult {
-                variant: as_variant.map_or(variant, str::to_string),
+                variant: label(variant),
                 level,
                 seed,
                 tar,
@@ -34,7 +37,8 @@ fn read(path: &str, as_variant: Option<&str>) -> Result<Vec<RunResult>, String> 
 fn run(args: &[String]) -> Result<String, String> {
     if args.len() < 3 {
         return Err(
-            "usage: frontier OUT.png ENV results.csv [more.csv ...] [--mpc mpc.csv]".into(),
+            "usage: frontier OUT.png ENV results.csv [more.csv ...] [--suffix S more.csv] [--mpc mpc.csv]"
+                .into(),
         );
     }
     let (out, env) = (PathBuf::from(&args[0]), args[1].clone());
@@ -44,9 +48,17 @@ fn run(args: &[String]) -> Result<String, String> {
     while let Some(a) = rest.next() {
         if a == "--mpc" {
             let file = rest.next().ok_or("--mpc needs a file")?;
-            mpc = summarise(&read(file, Some(MPC))?).into_iter().next();
+            mpc = summarise(&read(file, |_| MPC.to_string())?)
+                .into_iter()
+                .next();
+        } else if a == "--suffix" {
+            let suffix = rest.next().ok_or("--suffix needs a suffix and a file")?;
+            let file = rest
+                .next()
+                .ok_or("--suffix needs a file after the suffix")?;
+            results.extend(read(file, |v| format!("{v}-{suffix}"))?);
         } else {
-            results.extend(read(a, None)?);
+            results.extend(read(a, |v| v)?);
         }
     }
     let cells = summarise(&results);

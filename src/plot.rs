@@ -34,9 +34,10 @@ const COLOURS: [RGBColor; 8] = [
     RGBColor(127, 127, 127),
 ];
 
-/// The line colours plus eight more, so each of a frontier's methods (the smoothing grid's thirteen
-/// arms, two deployment rows and MPC) gets its own.
-const SCATTER_COLOURS: [RGBColor; 16] = [
+/// The line colours plus twelve more, so each of a frontier's methods gets its own: the smoothing
+/// grid's thirteen arms, two deployment rows and MPC, and four arms of other grids beside them
+/// (docs/results/smoothing.md's weight front).
+const SCATTER_COLOURS: [RGBColor; 20] = [
     COLOURS[0],
     COLOURS[1],
     COLOURS[2],
@@ -53,6 +54,10 @@ const SCATTER_COLOURS: [RGBColor; 16] = [
     RGBColor(0, 128, 128),
     RGBColor(230, 190, 0),
     RGBColor(0, 100, 0),
+    RGBColor(255, 0, 255),
+    RGBColor(128, 128, 0),
+    RGBColor(0, 0, 255),
+    RGBColor(255, 140, 140),
 ];
 
 fn fonts() {
