@@ -14,7 +14,7 @@
 use std::path::PathBuf;
 
 use smode::ablation::report::{frontier, fronts_md, summarise};
-use smode::ablation::{RunResult, MPC};
+use smode::ablation::{MPC, RunResult};
 use smode::envs::NoiseKind;
 
 fn read(path: &str, label: impl Fn(String) -> String) -> Result<Vec<RunResult>, String> {

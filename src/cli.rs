@@ -26,7 +26,8 @@ pub struct Cli {
     /// No progress output.
     #[arg(long, global = true)]
     pub quiet: bool,
-    /// Compute threads for candle (small networks run fastest on one).
+    /// Compute threads of the fused kernels (candle itself stays on one; small networks run
+    /// fastest on one).
     #[arg(long, global = true, default_value_t = 1)]
     pub threads: usize,
     #[command(subcommand)]

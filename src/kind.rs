@@ -1,6 +1,7 @@
-//! What the typed kinds (`EnvKind`, `NetKind`, `AlgoKind`, `NoiseKind`) share: one canonical
-//! name per value, accepted aliases, case-insensitive parsing at the edge (command line, YAML),
-//! and the list of valid names for help and errors, all read off the enum itself.
+//! What the typed kinds (`EnvKind`, `NetKind`, `AlgoKind`, `NoiseKind`, `Task`, `What`,
+//! `Launcher`) share: one canonical name per value, accepted aliases, case-insensitive parsing
+//! at the edge (command line, YAML), and the list of valid names for help and errors, all read
+//! off the enum itself.
 //!
 //! A kind implements [`Kind`] and calls [`impl_kind!`](crate::impl_kind) for `FromStr`,
 //! `Display`, serde (as its canonical name) and clap's `ValueEnum`.

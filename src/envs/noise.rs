@@ -26,6 +26,10 @@ impl Kind for NoiseKind {
     const WHAT: &'static str = "noise kind";
 
     fn all() -> &'static [NoiseKind] {
+        // No wildcard: a new variant fails to compile here until it is listed below too.
+        match NoiseKind::Gaussian {
+            NoiseKind::Gaussian | NoiseKind::Uniform => {}
+        }
         &[NoiseKind::Gaussian, NoiseKind::Uniform]
     }
 

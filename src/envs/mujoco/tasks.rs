@@ -488,6 +488,12 @@ impl Kind for Task {
     const WHAT: &'static str = "MuJoCo env";
 
     fn all() -> &'static [Task] {
+        // No wildcard: a new variant fails to compile here until `Task::ALL` lists it too.
+        match Task::Walker2d {
+            Task::Walker2d | Task::Hopper | Task::HalfCheetah | Task::Swimmer | Task::Ant => {}
+            Task::Humanoid | Task::InvertedPendulum | Task::InvertedDoublePendulum => {}
+            Task::Reacher | Task::Pusher => {}
+        }
         &Task::ALL
     }
 
