@@ -497,6 +497,38 @@ fn impossible_values_are_rejected() {
         "--seed does not apply to ablate",
     );
     fails(
+        &["--seed", "3", "plot", "--run", "runs/x"],
+        t.path(),
+        "--seed does not apply to plot",
+    );
+    fails(
+        &[
+            "rollout",
+            "--seed",
+            "3",
+            "--env",
+            "walker2d",
+            "--init-state",
+            "s.json",
+            "--actions",
+            "a.csv",
+            "--out",
+            "t.csv",
+        ],
+        t.path(),
+        "--seed does not apply to rollout",
+    );
+    fails(
+        &["fluctuation", "--run", "runs/x", "--out", "elsewhere"],
+        t.path(),
+        "--out elsewhere does not apply to fluctuation",
+    );
+    fails(
+        &["eval", "--run", "runs/x", "--out", "runs"],
+        t.path(),
+        "--out runs names where to look for the newest run, and --run runs/x names the run; drop one",
+    );
+    fails(
         &["ablate", "--slurm-warning", "30"],
         t.path(),
         "--slurm-warning applies to the Slurm launcher only",
@@ -620,7 +652,11 @@ fn deployment_filters_are_checked_and_get_their_own_folder() {
     let t = scratch();
     let dir = t.path().join("runs/filtered");
     std::fs::create_dir_all(dir.join("checkpoints")).unwrap();
-    for f in ["config.yaml", "checkpoints/last.safetensors"] {
+    for f in [
+        "config.yaml",
+        "checkpoints/last.safetensors",
+        "checkpoints/best.safetensors",
+    ] {
         std::fs::copy(trained_dir.join(f), dir.join(f)).unwrap();
     }
     let d = "runs/filtered";
@@ -664,6 +700,20 @@ fn deployment_filters_are_checked_and_get_their_own_folder() {
         let trace = dir.join("fluctuation").join(leaf).join("trace.csv");
         assert!(trace.is_file(), "{}", trace.display());
     }
+    // The best checkpoint's traces go in their own folder, as eval's results do.
+    let args = [
+        "fluctuation",
+        "--run",
+        d,
+        "--episodes",
+        "1",
+        "--checkpoint",
+        "best",
+    ];
+    let o = smode(&args, t.path());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let best = dir.join("fluctuation/gaussian-0-best/trace.csv");
+    assert!(best.is_file(), "{}", best.display());
     let args = [
         "eval",
         "--run",

@@ -37,6 +37,13 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
             "--env {env} names the task of --controller; a trained run is evaluated on its own task, drop --env"
         );
     }
+    if let (Some(run), Some(out)) = (&a.run, &cli.out) {
+        anyhow::bail!(
+            "--out {} names where to look for the newest run, and --run {} names the run; drop one",
+            out.display(),
+            run.display()
+        );
+    }
     let (dir, newest) = match &a.run {
         Some(d) => (d.clone(), false),
         None => (newest_run(&cli.runs_dir())?, true),

@@ -13,6 +13,12 @@ use smode::trained::{TrainedRun, load_run};
 use crate::cli::{Cli, FluctuationArgs};
 
 pub fn run(cli: &Cli, a: &FluctuationArgs) -> Result<()> {
+    if let Some(out) = &cli.out {
+        bail!(
+            "--out {} does not apply to fluctuation: traces go in <run>/fluctuation/; give the figure's path with --figure",
+            out.display()
+        );
+    }
     check_args(a)?;
     // Load everything first: a bad run directory fails before anything is written.
     let runs = a
@@ -146,7 +152,9 @@ fn trace_run(
         Some(m) => Some(closed_response(run, m)?),
         None => None,
     };
-    let leaf = format!("{}-{}{}", noise.kind, noise.level, filters.suffix());
+    // As eval names its folders: the best checkpoint's traces do not replace the last one's.
+    let best = if a.checkpoint == "best" { "-best" } else { "" };
+    let leaf = format!("{}-{}{best}{}", noise.kind, noise.level, filters.suffix());
     let dir = run.dir.join("fluctuation").join(leaf);
     tr.write(&dir)?;
     if let Some(r) = &response {

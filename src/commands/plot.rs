@@ -5,6 +5,10 @@ use smode::rundir::PROGRESS_FILE;
 use crate::cli::{Cli, PlotArgs};
 
 pub fn run(cli: &Cli, a: &PlotArgs) -> Result<()> {
+    // Flags that would do nothing here are mistakes, not defaults.
+    if cli.seed.is_some() {
+        bail!("--seed does not apply to plot: a figure draws what the runs recorded; drop --seed");
+    }
     let out = match (&a.out, a.run.as_slice()) {
         (Some(p), _) => p.clone(),
         (None, [one]) => one.join("progress.png"),

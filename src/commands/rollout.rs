@@ -3,6 +3,11 @@ use anyhow::{Result, bail};
 use crate::cli::{Cli, RolloutArgs};
 
 pub fn run(cli: &Cli, a: &RolloutArgs) -> Result<()> {
+    if cli.seed.is_some() {
+        bail!(
+            "--seed does not apply to rollout: it replays the given actions from the given state, with no noise; drop --seed"
+        );
+    }
     let Some(out) = &cli.out else {
         bail!("rollout needs --out <trace.csv>: the file to write the per-step trace to");
     };
