@@ -3,7 +3,8 @@
 # run directory under RUNS, `smode fluctuation --response-lags 20 --closed-loop` at the run's own
 # noise (LEVEL of KIND, default 0.2 gaussian) and without noise (the linearisation around the
 # noise-free path), 20 episodes each, then one summary CSV (collect.py) and a copy of what was
-# measured into DEST. A run counts once its evaluation at that noise exists. With ACTION_FILTER β
+# measured into DEST. A run counts once its evaluation at that noise exists; one whose episodes
+# are too short to measure is named on stderr and left out. With ACTION_FILTER β
 # the policies are measured behind a deployment action filter of β (`--action-filter`), and the
 # results go to folders with smode's "-afilterβ" suffix.
 # Usage: closed.sh BIN RUNS OUT_CSV DEST [LEVEL [KIND [ACTION_FILTER]]]
@@ -14,11 +15,18 @@ if [ -n "$afilter" ]; then extra=(--action-filter "$afilter"); sfx="-afilter$afi
 for d in "$runs"/*/; do
   d="${d%/}"
   [ -f "$d/eval/$kind-$level/eval.csv" ] || continue
+  failed=""
   for noise in "$level" 0; do
     "$bin" --quiet fluctuation --run "$d" --episodes 20 --noise "$noise" --noise-kind "$kind" --response-lags 20 --closed-loop "${extra[@]}" \
-      > "$d/closed-$noise$sfx.log" 2>&1 || echo "FAILED $d noise $noise" >&2
+      > "$d/closed-$noise$sfx.log" 2>&1 || { echo "FAILED $d noise $noise: $(cat "$d/closed-$noise$sfx.log")" >&2; failed=1; }
   done
   n="$(basename "$d")"
+  # A policy that leaves the track within 26 steps has no response to measure: its logs say so,
+  # and collect.py leaves the run out.
+  if [ -n "$failed" ]; then
+    mkdir -p "$dest/$n"; cp "$d/closed-$level$sfx.log" "$d/closed-0$sfx.log" "$dest/$n/"
+    continue
+  fi
   for v in "$d/fluctuation/$kind-$level$sfx" "$d/fluctuation/$kind-0$sfx"; do
     mkdir -p "$dest/$n/$(basename "$v")"
     cp "$v"/episodes.csv "$v"/noise-response*.csv "$v"/closed-loop-response*.csv "$dest/$n/$(basename "$v")/"

@@ -66,14 +66,17 @@ for level in levels:
     for seed in range(seeds):
         m, s = result(MLP, level, seed), result(SMODE, level, seed)
         e = ev(SMODE, level, seed)
-        cm = closed[(f"{MLP}-noise{level}", seed)]
-        cs = closed[(f"{SMODE}-noise{level}", seed)]
+        # A run closed.sh could not measure (episodes too short) shows "—".
+        none = {"closed_lag20_over_peak_noise0": "nan"}
+        cm = closed.get((f"{MLP}-noise{level}", seed), none)
+        cs = closed.get((f"{SMODE}-noise{level}", seed), none)
         tau = float(e["tau_steps_l1"])
         m_all.append(m)
         s_all.append(s)
         taus.append(tau)
-        print(f"| {seed} | {f(m[0])} / {f(m[1], 3)} / {float(cm['closed_lag20_over_peak_noise0']):.2g} "
-              f"| {f(s[0])} / {f(s[1], 3)} / {float(cs['closed_lag20_over_peak_noise0']):.2g} "
+        g = lambda r: "—" if r is none else f"{float(r['closed_lag20_over_peak_noise0']):.2g}"
+        print(f"| {seed} | {f(m[0])} / {f(m[1], 3)} / {g(cm)} "
+              f"| {f(s[0])} / {f(s[1], 3)} / {g(cs)} "
               f"| {f(float(e['tar_stateless_mean']), 1)} | {f(tau)} |")
     mt, mf = st.mean(x[0] for x in m_all), st.mean(x[1] for x in m_all)
     stt, sf = st.mean(x[0] for x in s_all), st.mean(x[1] for x in s_all)

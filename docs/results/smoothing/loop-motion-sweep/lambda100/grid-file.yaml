@@ -1,0 +1,14 @@
+# Plan 20's pair (both INFADP loop charges, the MLP and SmODE alike) at λ_L = λ_M = 100, two decades
+# above CAPS' weight 1 that the smoothing grid's loop-motion arms use; vehicle-dlc, noise 0.2.
+env: vehicle-dlc
+what: smoothing
+variants: [mlp, smode]
+noise_kind: gaussian
+levels: [0.2]
+seeds: 5
+steps: 200000
+eval_episodes: 20
+mpc_baseline: false
+set:
+  infadp.loop_noise_penalty: 100
+  infadp.loop_motion_penalty: 100
