@@ -75,9 +75,9 @@ pub struct AblateArgs {
     pub env: Option<EnvKind>,
     /// regularisers (paper Fig. 3), spectral-norm (paper Table 4), nets (paper Table 1: MLP,
     /// SmODE, LipsNet, LTC), table3, td3, or smoothing (the MLP plain, with CAPS or Grad-CAPS,
-    /// with action or observation filters, with INFADP's loop noise penalty; LipsNet,
-    /// LipsNet++, SmODE; with the return–smoothness front); default: the grid file's what, else
-    /// regularisers.
+    /// with action or observation filters, with INFADP's loop charges; LipsNet, LipsNet++,
+    /// SmODE, SmODE with both loop charges; with the return–smoothness front); default: the grid
+    /// file's what, else regularisers.
     #[arg(long, value_parser = KindParser::<What>::new())]
     pub what: Option<What>,
     /// Grid file (default: the built-in grid of --env and --what, e.g.
