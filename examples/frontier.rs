@@ -4,12 +4,13 @@
 //! `smode ablate` draws a grid's `frontier.png`, with its Pareto-front lines.
 //!
 //!   cargo run --release --example frontier -- OUT.png ENV ablation.csv [more.csv ...]
-//!       [--suffix S grid.csv ...] [--mpc mpc.csv]
+//!       [--suffix S grid.csv ...] [--mpc mpc.csv] [--noise-kind gaussian|uniform]
 //!
 //! Each CSV has the columns `variant, noise, seed, tar, fluctuation` (ablation.csv's; mpc.csv's
 //! rows are the MPC baseline). `--suffix S` names the next file's variants `<variant>-S`, so a
 //! grid whose `set:` changed its arms (the same `mlp` and `smode` names, other training) stays
-//! apart from the grid it varies. Prints the front per level.
+//! apart from the grid it varies. `--noise-kind` names the grid's noise in the panel titles
+//! (default gaussian; LQR's grids are uniform). Prints the front per level.
 
 use std::path::PathBuf;
 
@@ -37,13 +38,14 @@ fn read(path: &str, label: impl Fn(String) -> String) -> Result<Vec<RunResult>, 
 fn run(args: &[String]) -> Result<String, String> {
     if args.len() < 3 {
         return Err(
-            "usage: frontier OUT.png ENV results.csv [more.csv ...] [--suffix S more.csv] [--mpc mpc.csv]"
+            "usage: frontier OUT.png ENV results.csv [more.csv ...] [--suffix S more.csv] [--mpc mpc.csv] [--noise-kind K]"
                 .into(),
         );
     }
     let (out, env) = (PathBuf::from(&args[0]), args[1].clone());
     let mut results = Vec::new();
     let mut mpc = None;
+    let mut kind = NoiseKind::Gaussian;
     let mut rest = args[2..].iter();
     while let Some(a) = rest.next() {
         if a == "--mpc" {
@@ -51,6 +53,11 @@ fn run(args: &[String]) -> Result<String, String> {
             mpc = summarise(&read(file, |_| MPC.to_string())?)
                 .into_iter()
                 .next();
+        } else if a == "--noise-kind" {
+            let k = rest
+                .next()
+                .ok_or("--noise-kind needs gaussian or uniform")?;
+            kind = k.parse().map_err(|e: smode::Error| e.to_string())?;
         } else if a == "--suffix" {
             let suffix = rest.next().ok_or("--suffix needs a suffix and a file")?;
             let file = rest
@@ -62,7 +69,7 @@ fn run(args: &[String]) -> Result<String, String> {
         }
     }
     let cells = summarise(&results);
-    frontier(&out, &cells, mpc.as_ref(), &env, NoiseKind::Gaussian).map_err(|e| e.to_string())?;
+    frontier(&out, &cells, mpc.as_ref(), &env, kind).map_err(|e| e.to_string())?;
     Ok(fronts_md(&cells))
 }
 
