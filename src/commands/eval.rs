@@ -32,18 +32,7 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
         }
         return controller(cli, a, c);
     }
-    if let Some(env) = a.env {
-        anyhow::bail!(
-            "--env {env} names the task of --controller; a trained run is evaluated on its own task, drop --env"
-        );
-    }
-    if let (Some(run), Some(out)) = (&a.run, &cli.out) {
-        anyhow::bail!(
-            "--out {} names where to look for the newest run, and --run {} names the run; drop one",
-            out.display(),
-            run.display()
-        );
-    }
+    refuse_controller_flags(cli, a)?;
     let (dir, newest) = match &a.run {
         Some(d) => (d.clone(), false),
         None => (newest_run(&cli.runs_dir())?, true),
@@ -150,6 +139,23 @@ fn load(cli: &Cli, a: &EvalArgs, dir: &Path, newest: bool) -> Result<TrainedRun>
 
 /// One folder per (noise, checkpoint, state protocol), so no evaluation overwrites another;
 /// the default (last, carried) keeps the plain `<kind>-<level>` name.
+/// Flags of `--controller` or of the newest-run lookup that would do nothing for a trained run.
+fn refuse_controller_flags(cli: &Cli, a: &EvalArgs) -> Result<()> {
+    if let Some(env) = a.env {
+        anyhow::bail!(
+            "--env {env} names the task of --controller; a trained run is evaluated on its own task, drop --env"
+        );
+    }
+    if let (Some(run), Some(out)) = (&a.run, &cli.out) {
+        anyhow::bail!(
+            "--out {} names where to look for the newest run, and --run {} names the run; drop one",
+            out.display(),
+            run.display()
+        );
+    }
+    Ok(())
+}
+
 fn leaf(noise: &NoiseSpec, checkpoint: &str, stateless: bool) -> String {
     let mut leaf = format!("{}-{}", noise.kind, noise.level);
     if checkpoint == "best" {

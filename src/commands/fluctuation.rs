@@ -152,9 +152,7 @@ fn trace_run(
         Some(m) => Some(closed_response(run, m)?),
         None => None,
     };
-    // As eval names its folders: the best checkpoint's traces do not replace the last one's.
-    let best = if a.checkpoint == "best" { "-best" } else { "" };
-    let leaf = format!("{}-{}{best}{}", noise.kind, noise.level, filters.suffix());
+    let leaf = trace_leaf(&noise, &a.checkpoint, filters);
     let dir = run.dir.join("fluctuation").join(leaf);
     tr.write(&dir)?;
     if let Some(r) = &response {
@@ -190,6 +188,13 @@ fn trace_run(
     print_responses(response.as_ref(), closed.as_ref(), &noise);
     let (action, state) = tr.first_episode(action_label, label, state_index);
     Ok((dir, action, state))
+}
+
+/// `<kind>-<level>[-best][-afilterβ][-ofilterβ]`, as eval names its folders: the best
+/// checkpoint's traces do not replace the last one's.
+fn trace_leaf(noise: &NoiseSpec, checkpoint: &str, filters: &DeployFilters) -> String {
+    let best = if checkpoint == "best" { "-best" } else { "" };
+    format!("{}-{}{best}{}", noise.kind, noise.level, filters.suffix())
 }
 
 /// With `--closed-loop`, the meter and its 2 × `sensor_dims` copies of the run's task under
