@@ -181,10 +181,25 @@ pub struct Trainer<'a> {
     save_buffer: bool,
 }
 
+/// INFADP's motion charge on the noise-free twin with no noise charge tying the twin to the noisy
+/// rollout, under noise: the combination whose policies needed noise to steer
+/// (docs/results/smode-readings.md, "The motion charge alone at λ_M = 10, and without noise").
+fn motion_charge_alone(sc: &Scenario) -> bool {
+    sc.algo() == AlgoKind::Infadp
+        && sc.infadp.loop_motion_penalty > 0.0
+        && sc.infadp.loop_noise_penalty == 0.0
+        && sc.noise.level > 0.0
+}
+
 impl<'a> Trainer<'a> {
     /// A fresh run in `dir`.
     pub fn new(sc: &'a Scenario, dir: &'a Path, opts: &'a TrainOptions) -> Result<Self> {
         let t = Self::build(sc, dir, opts)?;
+        if !opts.quiet && motion_charge_alone(sc) {
+            eprintln!(
+                "smode: warning: infadp.loop_motion_penalty without infadp.loop_noise_penalty under noise charges the clean twin only; on vehicle-dlc such policies learned to hold still on clean inputs and could not steer without noise (docs/algorithms.md); set infadp.loop_noise_penalty too"
+            );
+        }
         if !opts.quiet && t.lc.warmup_steps >= sc.steps {
             eprintln!(
                 "smode: warning: this run makes no gradient update: its warm-up is {} steps of a {}-step budget; raise --steps or lower {}.warmup_steps",

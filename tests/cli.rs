@@ -1022,6 +1022,46 @@ fn the_loop_noise_penalty_trains_and_logs_its_value() {
     assert!(!rows[0].contains_key("loop_noise"), "{:?}", rows[0]);
 }
 
+/// The motion charge alone under noise gets a warning line (its policies needed noise to steer);
+/// beside the noise charge, or without noise, it does not.
+#[test]
+fn the_motion_charge_alone_under_noise_is_warned_about() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scen = root().join("scenarios/lqr-infadp.yaml");
+    let warned = |extra: &[&str]| {
+        let mut args = vec![
+            "train",
+            "--scenario",
+            scen.to_str().unwrap(),
+            "--steps",
+            "200",
+            "--set",
+            "eval.interval=200",
+            "--set",
+            "eval.episodes=1",
+            "--set",
+            "infadp.warmup_steps=50",
+            "--set",
+            "infadp.loop_motion_penalty=1",
+        ];
+        args.extend_from_slice(extra);
+        let o = smode(&args, tmp.path());
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        assert!(o.status.success(), "{err}");
+        err.contains("warning: infadp.loop_motion_penalty without infadp.loop_noise_penalty")
+    };
+    assert!(warned(&["--name", "alone", "--noise", "0.1"]));
+    assert!(!warned(&[
+        "--name",
+        "pair",
+        "--noise",
+        "0.1",
+        "--set",
+        "infadp.loop_noise_penalty=1"
+    ]));
+    assert!(!warned(&["--name", "clean", "--noise", "0"]));
+}
+
 #[test]
 fn a_state_reading_critic_trains_a_recurrent_net() {
     let (_tmp, dir) = lqr_run(
