@@ -603,6 +603,36 @@ fn impossible_values_are_rejected() {
     );
 }
 
+/// `rollout --out` replaces an earlier trace (the same replay written again), and nothing else.
+#[test]
+fn rollout_replaces_an_earlier_trace() {
+    let t = scratch();
+    let state = r#"{"qpos": [0, 1.25, 0, 0, 0, 0, 0, 0, 0], "qvel": [0, 0, 0, 0, 0, 0, 0, 0, 0]}"#;
+    std::fs::write(t.path().join("s.json"), state).unwrap();
+    std::fs::write(t.path().join("a.csv"), "0.1,0,0,0,0,0\n".repeat(3)).unwrap();
+    let args = [
+        "--out",
+        "t.csv",
+        "rollout",
+        "--env",
+        "walker2d",
+        "--init-state",
+        "s.json",
+        "--actions",
+        "a.csv",
+    ];
+    for _ in 0..2 {
+        let o = smode(&args, t.path());
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let trace = std::fs::read_to_string(t.path().join("t.csv")).unwrap();
+    assert!(
+        trace.starts_with("step,reward,terminated,truncated,obs_0"),
+        "{trace}"
+    );
+    assert_eq!(trace.lines().count(), 4, "{trace}");
+}
+
 #[test]
 fn unwritable_out_directory_is_reported() {
     let t = scratch();

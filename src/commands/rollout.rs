@@ -1,4 +1,8 @@
+use std::io::Read;
+use std::path::Path;
+
 use anyhow::{Result, bail};
+use smode::envs::mujoco::rollout::TRACE_HEADER;
 
 use crate::cli::{Cli, RolloutArgs};
 
@@ -24,7 +28,41 @@ pub fn run(cli: &Cli, a: &RolloutArgs) -> Result<()> {
             );
         }
     }
+    check_out(out)?;
     let n = smode::envs::mujoco::rollout::rollout(a.env, &a.init_state, &a.actions, out)?;
     println!("rollout {}: {n} steps -> {}", a.env, out.display());
+    Ok(())
+}
+
+/// --out must name a file in an existing folder, and may replace only an earlier trace: any
+/// other file there (a run's config.yaml, a figure) would be lost.
+fn check_out(out: &Path) -> Result<()> {
+    if out.is_dir() {
+        bail!(
+            "--out {} is a directory; give the trace file's path, e.g. {}",
+            out.display(),
+            out.join("trace.csv").display()
+        );
+    }
+    let parent = out.parent().filter(|p| !p.as_os_str().is_empty());
+    if let Some(p) = parent.filter(|p| !p.is_dir()) {
+        bail!(
+            "--out {}: folder {} does not exist; create it or give another --out",
+            out.display(),
+            p.display()
+        );
+    }
+    if out.exists() {
+        let mut head = [0u8; TRACE_HEADER.len()];
+        let is_trace = std::fs::File::open(out)
+            .and_then(|mut f| f.read_exact(&mut head))
+            .is_ok_and(|_| head == TRACE_HEADER.as_bytes());
+        if !is_trace {
+            bail!(
+                "--out {} exists and is not a rollout trace; the trace would overwrite it: give a new path or remove the file",
+                out.display()
+            );
+        }
+    }
     Ok(())
 }

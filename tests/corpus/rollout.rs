@@ -294,7 +294,7 @@ corpus! {
             "--out",
             "runs",
         ],
-        &["cannot write runs"],
+        &["--out runs is a directory", "runs/trace.csv"],
     ),
     rollout_out_dir_missing: case(
         &[
@@ -308,7 +308,26 @@ corpus! {
             "--out",
             "nowhere/t.csv",
         ],
-        &["cannot write nowhere/t.csv"],
+        &["folder nowhere does not exist"],
+    ),
+    // A trace replaces only an earlier trace: any other file (a run's config.yaml, a figure)
+    // is kept, and the case's check finds it unchanged.
+    rollout_out_is_not_a_trace: with(
+        case(
+            &[
+                "rollout",
+                "--env",
+                "walker2d",
+                "--init-state",
+                "state.json",
+                "--actions",
+                "actions.csv",
+                "--out",
+                "notes.yaml",
+            ],
+            &["--out notes.yaml exists and is not a rollout trace"],
+        ),
+        |w| write(w, "notes.yaml", "env: lqr\n"),
     ),
     rollout_out_read_only: Case {
         access: read_only_access,

@@ -87,6 +87,10 @@ fn read_actions(path: &Path, act_dim: usize) -> Result<Vec<Vec<f64>>> {
 
 /// Replay `actions_csv` from `init_state_json` on `task` and write `out_csv`.
 /// Returns the number of steps written.
+/// The first columns of a trace's header: an existing file that starts otherwise is not a
+/// trace, and `smode rollout` refuses to replace it.
+pub const TRACE_HEADER: &str = "step,reward,terminated,truncated";
+
 pub fn rollout(
     task: Task,
     init_state_json: &Path,
@@ -124,7 +128,7 @@ pub fn rollout(
 
     env.set_state(&init.qpos, &init.qvel)?;
     let obs_dim = crate::envs::env::Env::obs_dim(&env);
-    let mut out = String::from("step,reward,terminated,truncated");
+    let mut out = String::from(TRACE_HEADER);
     for k in 0..obs_dim {
         let _ = write!(out, ",obs_{k}");
     }
