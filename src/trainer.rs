@@ -44,7 +44,7 @@ use crate::params::{SEED_EXPLORE, SEED_REPLAY, SEED_UPDATE_NOISE, SEED_WEIGHTS, 
 use crate::progress::Progress;
 use crate::scenario::Scenario;
 use crate::{Error, Result};
-use record::{Counters, Recorder, fmt_short};
+use record::{Counters, EvalsDue, Recorder, fmt_short};
 use resume::{ResumePoint, ResumeState, remove_stale_replays, replay_file};
 
 /// progress.csv's `*_stateless` columns (defined with the rest of the file's layout).
@@ -310,9 +310,11 @@ impl<'a> Trainer<'a> {
         let best = s.best_tar.unwrap_or(f64::NEG_INFINITY);
         // An evaluation is due at every multiple of `eval.interval` (and at the budget's end,
         // which a resumed run has not reached).
-        let interval = self.sc.eval.interval;
-        let expect_rows = interval > 0 && s.step >= interval;
-        self.rec.resume(s.step, expect_rows, best, s.wall_s)
+        let due = EvalsDue {
+            interval: self.sc.eval.interval,
+            stride: self.envs.len() as u64,
+        };
+        self.rec.resume(s.step, due, best, s.wall_s)
     }
 
     /// The buffer saved with the checkpoint at this step.

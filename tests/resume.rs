@@ -407,6 +407,26 @@ fn resume_refuses_changes_and_finished_runs() {
     one_line_error(&[], "already reached step 400");
     let o = smode(&["--out", "runs", "train", "--resume", "runs/nope"], cwd);
     assert_eq!(o.status.code(), Some(2));
+    // --out names the folder that holds runs: another one would be ignored, so it is refused.
+    let o = smode(
+        &[
+            "--out",
+            "elsewhere",
+            "train",
+            "--resume",
+            "runs/r",
+            "--steps",
+            "800",
+        ],
+        cwd,
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--out elsewhere does not hold runs/r"),
+        "{err}"
+    );
+    assert!(!cwd.join("elsewhere").exists());
     assert_eq!(
         std::fs::read(cwd.join("runs/r/progress.csv")).unwrap(),
         before,
@@ -425,6 +445,14 @@ fn resume_refuses_changes_and_finished_runs() {
             "has a row of 1 fields under a header of",
         ),
         (text.replacen("step,", "stp,", 1), "has another header"),
+        (
+            format!("{header}\n"),
+            "has no row for the evaluation at step 200",
+        ),
+        (
+            format!("{header}\n{}\n", text.lines().nth(2).unwrap()),
+            "has no row for the evaluation at step 200",
+        ),
     ] {
         std::fs::write(cwd.join("runs/r/progress.csv"), &damaged).unwrap();
         one_line_error(&["--steps", "800", "--quiet"], needle);

@@ -92,6 +92,31 @@ fn resume(cli: &Cli, a: &TrainArgs, dir: &Path, overrides: &[(String, String)]) 
     if a.name.is_some() {
         bail!("--resume continues the run in its own directory; drop --name");
     }
+    if let Some(out) = &cli.out {
+        // --out may name the folder that holds the run (as it did when the run started); any
+        // other folder would be ignored.
+        let parent = dir.parent().map(|p| {
+            if p.as_os_str().is_empty() {
+                Path::new(".")
+            } else {
+                p
+            }
+        });
+        let holds = match (
+            std::fs::canonicalize(out),
+            parent.map(std::fs::canonicalize),
+        ) {
+            (Ok(o), Some(Ok(p))) => o == p,
+            _ => false,
+        };
+        if !holds {
+            bail!(
+                "--out {} does not hold {}; --resume continues the run in its own directory, drop --out",
+                out.display(),
+                dir.display()
+            );
+        }
+    }
     let cfg = dir.join(CONFIG_FILE);
     if cfg.exists() && !cfg.is_file() {
         bail!(

@@ -46,6 +46,34 @@ pub const STATELESS_COLUMNS: [&str; 4] = [
     "eval_fluctuation_stateless_std",
 ];
 
+/// When a run evaluates: at the first step that reaches each multiple of `interval` (0: only at
+/// the budget's end), a step advancing by at most `stride` (the number of environments), so the
+/// evaluation for the multiple M is at a step in [M, M + stride).
+#[derive(Debug, Clone, Copy)]
+pub struct EvalsDue {
+    pub interval: u64,
+    pub stride: u64,
+}
+
+impl EvalsDue {
+    /// The first periodic evaluation at or before `step`, if any.
+    fn first_before(&self, step: u64) -> Option<u64> {
+        (self.interval > 0 && step >= self.interval).then_some(self.interval)
+    }
+
+    /// The first multiple of `interval` up to `step` that no step in `rows` (ascending) answers.
+    fn missing(&self, step: u64, rows: &[u64]) -> Option<u64> {
+        let first = self.first_before(step)?;
+        let mut i = 0;
+        (first..=step).step_by(self.interval as usize).find(|&m| {
+            while i < rows.len() && rows[i] < m {
+                i += 1;
+            }
+            i == rows.len() || rows[i] >= m + self.stride.max(1)
+        })
+    }
+}
+
 pub struct ProgressLog {
     path: PathBuf,
     rows: Vec<String>,
@@ -79,8 +107,9 @@ impl ProgressLog {
     /// The rows of an interrupted run up to `step`; later rows (evaluated after the checkpoint
     /// the run resumes from) are dropped, so no step appears twice. A file written with or
     /// without the stateless columns keeps its own layout (runs from before they existed resume).
-    /// `expect_rows`: the run evaluated at least once before `step`, so its file exists.
-    pub fn resume(&mut self, step: u64, expect_rows: bool) -> Result<()> {
+    /// `due`: the evaluations the run made before `step`, so the rows the file must hold.
+    pub fn resume(&mut self, step: u64, due: EvalsDue) -> Result<()> {
+        let expect_rows = due.first_before(step).is_some();
         let path = &self.path;
         // Absent is a run stopped before its first row (with `eval.interval: 0` that is the
         // end), and damage once a row was due; smode never leaves the file empty or a row cut
@@ -134,7 +163,18 @@ impl ProgressLog {
                 None => return Err(damaged(format!("has a malformed row '{line}'"))),
             }
         }
-        Ok(())
+        // Rows lost from the file (cut short, or edited) would leave a gap in the curves that
+        // the resumed run never fills.
+        let kept: Vec<u64> = self.rows[1..]
+            .iter()
+            .filter_map(|r| r.split(',').next()?.parse().ok())
+            .collect();
+        match due.missing(step, &kept) {
+            Some(m) => Err(damaged(format!(
+                "has no row for the evaluation at step {m}, though the run resumes from step {step}"
+            ))),
+            None => Ok(()),
+        }
     }
 
     fn push(&mut self, fields: &[String]) -> Result<()> {
@@ -233,15 +273,9 @@ impl Recorder {
     }
 
     /// Continue an interrupted run: its rows up to `step`, its best TAR and its clock.
-    /// `expect_rows` as [`ProgressLog::resume`].
-    pub fn resume(
-        &mut self,
-        step: u64,
-        expect_rows: bool,
-        best_tar: f64,
-        wall_s: f64,
-    ) -> Result<()> {
-        self.log.resume(step, expect_rows)?;
+    /// `due` as [`ProgressLog::resume`].
+    pub fn resume(&mut self, step: u64, due: EvalsDue, best_tar: f64, wall_s: f64) -> Result<()> {
+        self.log.resume(step, due)?;
         self.best_tar = best_tar;
         self.start = Instant::now()
             .checked_sub(Duration::from_secs_f64(wall_s.max(0.0)))
@@ -354,4 +388,42 @@ fn seeded_evaluation(
     let mut rng = ChaCha12Rng::seed_from_u64(sub_seed(sc.seed, SEED_EVAL_ENV));
     eval_env.reseed_noise(sub_seed(sc.seed, SEED_EVAL_NOISE));
     evaluate_with(actor, eval_env, sc.eval.episodes, &mut rng, carry)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::EvalsDue;
+
+    #[test]
+    fn every_multiple_of_the_interval_needs_a_row() {
+        let one = EvalsDue {
+            interval: 100,
+            stride: 1,
+        };
+        assert_eq!(one.missing(250, &[100, 200]), None);
+        assert_eq!(one.missing(250, &[200]), Some(100));
+        assert_eq!(one.missing(250, &[100]), Some(200));
+        assert_eq!(one.missing(250, &[]), Some(100));
+        // A row off the multiples (a budget's end) answers none of them.
+        assert_eq!(one.missing(250, &[100, 150]), Some(200));
+        assert_eq!(one.missing(99, &[]), None);
+        // With several environments the evaluation lands up to a stride past the multiple,
+        // and one evaluation can answer two multiples.
+        let three = EvalsDue {
+            interval: 100,
+            stride: 3,
+        };
+        assert_eq!(three.missing(201, &[102, 201]), None);
+        assert_eq!(three.missing(201, &[103, 201]), Some(100));
+        let wide = EvalsDue {
+            interval: 2,
+            stride: 4,
+        };
+        assert_eq!(wide.missing(8, &[4, 8]), None);
+        let never = EvalsDue {
+            interval: 0,
+            stride: 1,
+        };
+        assert_eq!(never.missing(1000, &[]), None);
+    }
 }
