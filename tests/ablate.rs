@@ -94,6 +94,37 @@ fn reduced_lqr_grid_end_to_end_and_resume() {
     let o = smode(&args, tmp.path());
     assert!(o.status.success());
     assert!(one.is_file());
+
+    // Another episode count evaluates every run again, without training it again, so no
+    // result of the old count is mixed into the new grid's tables.
+    let ckpt = dir.join("runs/baseline-noise0.6-s1/checkpoints/last.safetensors");
+    let trained = stamp(&ckpt);
+    let mut more = args.to_vec();
+    let at = more.iter().position(|a| *a == "--eval-episodes").unwrap() + 1;
+    more[at] = "3";
+    let o = smode(&more, tmp.path());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(stamp(&ckpt), trained, "a finished run was trained again");
+    let grid = std::fs::read_to_string(dir.join("grid.yaml")).unwrap();
+    assert!(grid.contains("eval_episodes: 3"), "{grid}");
+    let table: Vec<csv::StringRecord> = csv::Reader::from_path(dir.join("ablation.csv"))
+        .unwrap()
+        .records()
+        .map(|x| x.unwrap())
+        .collect();
+    assert_eq!(table.len(), 24);
+    for row in &table {
+        let run = dir.join(format!(
+            "runs/{}-noise{}-s{}/result.csv",
+            &row[0], &row[1], &row[2]
+        ));
+        let mut r = csv::Reader::from_path(&run).unwrap();
+        let h = r.headers().unwrap().clone();
+        let res = r.records().next().unwrap().unwrap();
+        let col = |name: &str| &res[h.iter().position(|c| c == name).unwrap()];
+        assert_eq!(col("episodes"), "3", "{}", run.display());
+        assert_eq!((col("tar"), col("fluctuation")), (&row[3], &row[4]));
+    }
 }
 
 fn png_size(path: &Path) -> (u32, u32) {

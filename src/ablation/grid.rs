@@ -289,6 +289,8 @@ pub struct Job {
     pub seed: u64,
     pub scenario: Scenario,
     pub dir: PathBuf,
+    /// Episodes of the run's final evaluation (the grid's `eval_episodes`).
+    pub eval_episodes: usize,
 }
 
 /// Build every run's scenario up front, so a bad setting fails before anything trains.
@@ -332,6 +334,7 @@ pub fn plan(cfg: &AblationConfig, what: What, out: &Path) -> Result<Vec<Job>> {
                     seed,
                     scenario,
                     dir,
+                    eval_episodes: cfg.eval_episodes,
                 });
             }
         }

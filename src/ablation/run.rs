@@ -2,6 +2,7 @@
 //! `result.csv`, so an interrupted grid resumes without redoing finished runs; and the MPC
 //! baseline beside it.
 
+use std::collections::HashMap;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
@@ -24,40 +25,50 @@ pub struct RunResult {
 
 const RESULT_FILE: &str = "result.csv";
 
-/// The finished run's result, if it has one.
-pub fn read_result(job: &Job) -> Option<RunResult> {
+/// `result.csv`'s fields by column name (`None` for an unreadable file). Results from before
+/// the `episodes` column have one field fewer; by name, both read.
+fn result_fields(job: &Job) -> Option<HashMap<String, String>> {
     let text = std::fs::read_to_string(job.dir.join(RESULT_FILE)).ok()?;
-    let line = text.lines().nth(1)?;
-    let f: Vec<&str> = line.split(',').collect();
+    let mut lines = text.lines();
+    let header = lines.next()?.split(',');
+    let row = lines.next()?.split(',');
+    Some(
+        header
+            .zip(row)
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect(),
+    )
+}
+
+/// The finished run's result, if it has one evaluated over the job's episode count (a result
+/// of another count, or of an unknown one, is evaluated again: it is not this grid's).
+pub fn read_result(job: &Job) -> Option<RunResult> {
+    let f = result_fields(job)?;
+    let episodes: usize = f.get("episodes")?.parse().ok()?;
+    (episodes == job.eval_episodes).then_some(())?;
     Some(RunResult {
         variant: job.variant.clone(),
         level: job.level,
         seed: job.seed,
-        tar: f.get(3)?.parse().ok()?,
-        fluctuation: f.get(4)?.parse().ok()?,
+        tar: f.get("tar")?.parse().ok()?,
+        fluctuation: f.get("fluctuation")?.parse().ok()?,
     })
 }
 
-/// The summed `wall_s` of the finished runs that recorded one, and how many did (results
-/// written before smode recorded it have none).
+/// The `wall_s` a run's `result.csv` recorded, if any (results written before smode recorded
+/// it have none).
+fn recorded_seconds(job: &Job) -> Option<f64> {
+    result_fields(job)?.get("wall_s")?.parse().ok()
+}
+
+/// The summed `wall_s` of the finished runs that recorded one, and how many did.
 pub fn run_seconds(jobs: &[Job]) -> (f64, usize) {
-    let mut total = 0.0;
-    let mut n = 0;
-    for job in jobs {
-        let Ok(text) = std::fs::read_to_string(job.dir.join(RESULT_FILE)) else {
-            continue;
-        };
-        let wall = text
-            .lines()
-            .nth(1)
-            .and_then(|l| l.split(',').nth(5))
-            .and_then(|w| w.parse::<f64>().ok());
-        if let Some(w) = wall {
-            total += w;
-            n += 1;
-        }
-    }
-    (total, n)
+    let walls: Vec<f64> = jobs
+        .iter()
+        .filter(|j| read_result(j).is_some())
+        .filter_map(recorded_seconds)
+        .collect();
+    (walls.iter().sum(), walls.len())
 }
 
 /// How a run's directory stands before it is (re)started.
@@ -103,12 +114,10 @@ pub fn start_of(job: &Job) -> Start {
 /// runs checkpoint only at the end, and on SIGTERM), so any interrupted run can continue. With
 /// `stop` set mid-run, training stops after its current step, writes its checkpoint, and this
 /// returns [`Error::Interrupted`]; the run has no `result.csv` yet.
-pub fn run_job(
-    job: &Job,
-    eval_episodes: usize,
-    stop: Option<Arc<AtomicBool>>,
-) -> Result<RunResult> {
+pub fn run_job(job: &Job, stop: Option<Arc<AtomicBool>>) -> Result<RunResult> {
     let start = std::time::Instant::now();
+    // A run evaluated again (another episode count) keeps what its training cost.
+    let earlier_s = recorded_seconds(job).unwrap_or(0.0);
     let from = start_of(job);
     if from == Start::Fresh {
         fresh_dir(job)?;
@@ -125,7 +134,7 @@ pub fn run_job(
     let run = crate::trained::load_run(&job.dir, "last")?;
     let sc = &job.scenario;
     let (mut env, mut rng, _) = run.eval_env(sc.noise.clone(), sc.seed)?;
-    let ev = evaluate(run.actor.as_ref(), &mut env, eval_episodes, &mut rng)?;
+    let ev = evaluate(run.actor.as_ref(), &mut env, job.eval_episodes, &mut rng)?;
     let r = RunResult {
         variant: job.variant.clone(),
         level: job.level,
@@ -136,13 +145,14 @@ pub fn run_job(
     // wall_s: training and evaluation of this run, so a grid spread over several invocations
     // can still report what it cost (`run_seconds`).
     let text = format!(
-        "variant,noise,seed,tar,fluctuation,wall_s\n{},{},{},{},{},{:.1}\n",
+        "variant,noise,seed,tar,fluctuation,episodes,wall_s\n{},{},{},{},{},{},{:.1}\n",
         r.variant,
         r.level,
         r.seed,
         r.tar,
         r.fluctuation,
-        start.elapsed().as_secs_f64()
+        job.eval_episodes,
+        earlier_s + start.elapsed().as_secs_f64()
     );
     write_atomic(&job.dir.join(RESULT_FILE), text.as_bytes())?;
     Ok(r)
@@ -171,7 +181,6 @@ fn fresh_dir(job: &Job) -> Result<()> {
 /// this returns [`Error::GridInterrupted`] (finished runs keep their `result.csv`).
 pub fn run_all(
     jobs: &[Job],
-    eval_episodes: usize,
     workers: usize,
     stop: Option<Arc<AtomicBool>>,
     out: &Path,
@@ -195,7 +204,7 @@ pub fn run_all(
                     }
                     let k = next.fetch_add(1, Ordering::SeqCst);
                     let Some(&i) = todo.get(k) else { return };
-                    match run_job(&jobs[i], eval_episodes, stop.clone()) {
+                    match run_job(&jobs[i], stop.clone()) {
                         Ok(r) => {
                             results.lock().expect("lock")[i] = Some(r);
                             tick(done.fetch_add(1, Ordering::SeqCst) + 1, jobs.len());

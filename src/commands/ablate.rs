@@ -89,8 +89,7 @@ fn run_local(cli: &Cli, grid: &Grid, jobs_n: usize) -> Result<()> {
             .expect("lock")
             .set(done as u64, None, &format!("{done}/{total} runs"));
     };
-    let results = match ablation::run_all(&jobs, cfg.eval_episodes, jobs_n, Some(stop), &out, &tick)
-    {
+    let results = match ablation::run_all(&jobs, jobs_n, Some(stop), &out, &tick) {
         Ok(r) => r,
         Err(e) => {
             progress.lock().expect("lock").finish("");
@@ -166,7 +165,7 @@ fn run_cell(cli: &Cli, grid: &Grid, index: usize) -> Result<()> {
         ablation::run::Start::Fresh => println!("cell {index}: starting in {}", job.dir.display()),
     }
     let stop = super::signal::stop_on_signal(cli.quiet, "stopping the cell after this step")?;
-    let r = ablation::run_job(job, grid.cfg.eval_episodes, Some(stop))?;
+    let r = ablation::run_job(job, Some(stop))?;
     println!(
         "cell {index}: {} noise {} seed {}  TAR {:.3}  fluctuation {:.5} -> {}",
         r.variant,
