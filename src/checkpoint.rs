@@ -287,7 +287,7 @@ pub fn load_into(
             return Err(Error::Checkpoint {
                 path: path.to_path_buf(),
                 msg: format!(
-                    "tensor {name} has shape {:?} in the checkpoint but {:?} in the network",
+                    "tensor {name} has shape {:?} in the checkpoint but {:?} in the network: the run's config.yaml describes another network than the one trained; restore the config.yaml it was made with, or retrain",
                     t.dims(),
                     var.dims()
                 ),

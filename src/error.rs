@@ -12,12 +12,12 @@ pub enum Error {
     },
     #[error("{0}")]
     Config(String),
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {path}: {source}{}", io_advice(source, false))]
     Read {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}: {source}{}", io_advice(source, true))]
     Write {
         path: PathBuf,
         source: std::io::Error,
@@ -71,11 +71,26 @@ impl Error {
     }
 }
 
-/// What to do about a corrupted checkpoint: the run's other checkpoint is usually intact.
+/// What to do about a corrupted checkpoint: the run's other checkpoint is usually intact, and
+/// `eval` and `fluctuation` read either (`--checkpoint`); a resume needs `last`.
 fn corrupted_advice(path: &std::path::Path) -> &'static str {
     if path.file_stem().is_some_and(|s| s == "best") {
-        "evaluate last.safetensors instead (smode eval --checkpoint last), or retrain"
+        "use last.safetensors instead (--checkpoint last with eval or fluctuation), or retrain"
     } else {
-        "evaluate best.safetensors instead (smode eval --checkpoint best), or retrain"
+        "best.safetensors is usually intact: use it with eval or fluctuation (--checkpoint best); to train on, retrain"
+    }
+}
+
+/// The fix for the common file errors, after the system's own words.
+fn io_advice(e: &std::io::Error, writing: bool) -> &'static str {
+    use std::io::ErrorKind as K;
+    match (e.kind(), writing) {
+        (K::PermissionDenied, true) => "; make the folder writable, or write elsewhere (--out)",
+        (K::PermissionDenied, false) => "; make the file readable to this user",
+        (K::NotFound, true) => "; create its folder first, or write elsewhere (--out)",
+        (K::NotFound, false) => "; check the path",
+        (K::IsADirectory, _) => "; it is a directory: give a file's path",
+        (K::StorageFull, _) => "; free some disk space and run the command again",
+        _ => "",
     }
 }

@@ -135,8 +135,12 @@ pub fn check_png_target(path: &std::path::Path) -> Result<()> {
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty())
         && !parent.is_dir()
     {
+        let why = match parent.exists() {
+            true => "is a file, not a directory",
+            false => "does not exist",
+        };
         return Err(Error::config(format!(
-            "{shown}: directory {} does not exist",
+            "{shown}: {} {why}; create the directory or give another path",
             parent.display()
         )));
     }

@@ -186,7 +186,7 @@ impl Scenario {
         resolve_noise_level(&mut value).map_err(|e| Error::config(format!("{origin}: {e}")))?;
         let sc: Scenario = serde_path_to_error::deserialize(value).map_err(|e| {
             let path = e.path().to_string();
-            let inner = e.into_inner();
+            let inner = plain_type_error(&e.into_inner().to_string());
             if path == "." {
                 Error::config(format!("{origin}: {inner}"))
             } else {
@@ -337,12 +337,23 @@ pub fn set_path(root: &mut Value, key: &str, raw: &str) -> Result<()> {
         "-inf" => "-.inf",
         _ => raw,
     };
-    let parsed: Value = serde_yaml_ng::from_str(raw)
-        .map_err(|e| Error::config(format!("--set {key}={raw}: value is not valid YAML: {e}")))?;
+    let parsed: Value = serde_yaml_ng::from_str(raw).map_err(|e| {
+        // YAML reads integers beyond 64 bits as 128-bit ones, which no setting holds.
+        let e = e.to_string();
+        if e.contains(" as u128") || e.contains(" as i128") {
+            Error::config(format!(
+                "--set {key}={raw}: the number is beyond what any setting holds; give a smaller value"
+            ))
+        } else {
+            Error::config(format!("--set {key}={raw}: value is not valid YAML: {e}"))
+        }
+    })?;
     let mut cur = root;
     let parts: Vec<&str> = key.split('.').collect();
     if parts.iter().any(|p| p.is_empty()) {
-        return Err(Error::config(format!("--set {key}: empty key segment")));
+        return Err(Error::config(format!(
+            "--set {key}: empty key segment; give KEY=VALUE with a dotted key, e.g. infadp.actor_lr=3e-4"
+        )));
     }
     for (i, part) in parts.iter().enumerate() {
         if !cur.is_mapping() {
@@ -364,6 +375,28 @@ pub fn set_path(root: &mut Value, key: &str, raw: &str) -> Result<()> {
         cur = map.entry(k).or_insert(Value::Null);
     }
     Ok(())
+}
+
+/// serde's type errors in the words of a scenario file: `null` for its "unit value", "a
+/// section" for a struct's Rust name, "a number" for `f64`.
+fn plain_type_error(msg: &str) -> String {
+    let mut out = msg.replace("unit value", "null");
+    if let Some(i) = out.find("expected struct ") {
+        let end = out[i + 16..]
+            .find(|c: char| !c.is_alphanumeric() && c != '_')
+            .map_or(out.len(), |j| i + 16 + j);
+        out.replace_range(i..end, "expected a section of key: value pairs");
+    }
+    for (rust, plain) in [
+        ("expected f64", "expected a number"),
+        ("expected f32", "expected a number"),
+        ("expected u64", "expected a whole number ≥ 0"),
+        ("expected usize", "expected a whole number ≥ 0"),
+        ("expected u32", "expected a whole number ≥ 0"),
+    ] {
+        out = out.replace(rust, plain);
+    }
+    out
 }
 
 /// `noise.level` is a number or the name of one of the task's default levels (`level1`,

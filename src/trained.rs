@@ -85,8 +85,18 @@ pub fn load_run_with(
         )));
     }
     if !path.is_file() {
+        // A run writes progress.csv's first row at its first evaluation and its checkpoints
+        // right after: with rows there, the file was removed (or the run died in between).
+        let evaluated = std::fs::read_to_string(dir.join(rundir::PROGRESS_FILE))
+            .is_ok_and(|t| t.lines().nth(1).is_some());
+        let why = match evaluated {
+            true => {
+                "though progress.csv has rows (the file was removed, or the run died writing it); restore it from a copy, or retrain"
+            }
+            false => "the run has not reached its first evaluation yet; train it that far first",
+        };
         return Err(Error::config(format!(
-            "{} is missing; the run has not reached its first evaluation yet",
+            "{} is missing; {why}",
             path.display()
         )));
     }

@@ -104,7 +104,8 @@ fn training_draws_progress_png_and_plot_overlays_runs() {
         ("runs/a/config.yaml", "give a path ending in .png"),
         ("fig.svg", "give a path ending in .png"),
         ("notes.png", "exists and is not a PNG image"),
-        ("nodir/x.png", "directory nodir does not exist"),
+        ("nodir/x.png", "nodir does not exist; create the directory"),
+        ("notes.png/x.png", "notes.png is a file, not a directory"),
     ] {
         let o = smode(&["plot", "--run", "runs/a", "--out", out], cwd);
         let err = String::from_utf8_lossy(&o.stderr).trim().to_string();

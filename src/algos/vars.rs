@@ -57,7 +57,7 @@ pub fn restore_vars(vars: &VarMap, saved: &HashMap<String, Tensor>) -> Result<()
         })?;
         if t.dims() != var.dims() {
             return Err(Error::config(format!(
-                "resume state: tensor {name} has shape {:?} in the checkpoint but {:?} in the network",
+                "resume state: tensor {name} has shape {:?} in the checkpoint but {:?} in the network: the run's config.yaml describes another network than the one trained; restore the config.yaml it was made with, or retrain",
                 t.dims(),
                 var.dims()
             )));

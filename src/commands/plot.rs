@@ -14,7 +14,6 @@ pub fn run(cli: &Cli, a: &PlotArgs) -> Result<()> {
         (None, [one]) => one.join("progress.png"),
         (None, _) => bail!("--out FILE.png is required when overlaying several runs"),
     };
-    smode::plot::check_png_target(&out).map_err(|e| anyhow::anyhow!("--out {e}"))?;
     // Every input is read and parsed before the figure is written.
     let mut curves = Vec::new();
     for dir in &a.run {
@@ -49,6 +48,8 @@ pub fn run(cli: &Cli, a: &PlotArgs) -> Result<()> {
             a.carried_only,
         )?);
     }
+    // After the inputs, so a missing run is named as such rather than as its default figure.
+    smode::plot::check_png_target(&out).map_err(|e| anyhow::anyhow!("--out {e}"))?;
     // The default figure goes into the run's directory; where that cannot be written, say
     // how to put it elsewhere.
     let drawn = smode::curves::draw(&curves, &out);

@@ -361,8 +361,14 @@ pub fn evaluate_mpc(
 ) -> Result<Evaluation> {
     let mut env = crate::envs::make_env(env_name, env_cfg)?;
     let model = crate::envs::make_model(env_name, env_cfg)?.ok_or_else(|| {
+        let with: Vec<&str> = <EnvKind as crate::kind::Kind>::all()
+            .iter()
+            .filter(|k| k.has_model())
+            .map(|&k| crate::kind::Kind::name(k))
+            .collect();
         Error::config(format!(
-            "MPC needs a differentiable model; {env_name} has none"
+            "MPC needs a differentiable model; {env_name} has none (these do: {})",
+            with.join(", ")
         ))
     })?;
     let mut mpc = Mpc::new(model.as_ref(), cfg.clone())?;

@@ -57,6 +57,18 @@ corpus! {
         &["eval", "--run", "runs/lqr", "--noise-kind", "pink"],
         &["unknown noise kind 'pink'"],
     ),
+    eval_mpc_without_a_model: case(
+        &["eval", "--controller", "mpc", "--env", "walker2d"],
+        &["walker2d has none (these do: lqr, vehicle-dlc, vehicle-sine)"],
+    ),
+    // The checkpoints gone from a run that has evaluated: a removed file, not a young run.
+    eval_checkpoint_removed: with(
+        case(
+            &["eval", "--run", "runs/lqr"],
+            &["last.safetensors is missing; though progress.csv has rows"],
+        ),
+        |w| std::fs::remove_file(w.join(LAST)).unwrap(),
+    ),
     eval_unknown_controller: case(
         &["eval", "--controller", "pid"],
         &["unknown controller 'pid'"],
@@ -102,7 +114,7 @@ corpus! {
             &["eval", "--run", "runs/lqr"],
             &[
                 "last.safetensors is corrupted (checksum mismatch)",
-                "evaluate best.safetensors instead (smode eval --checkpoint best)",
+                "best.safetensors is usually intact: use it with eval or fluctuation (--checkpoint best)",
             ],
         ),
         |w| flip_bit(w, LAST),
@@ -112,7 +124,7 @@ corpus! {
             &["eval", "--run", "runs/lqr", "--checkpoint", "best"],
             &[
                 "best.safetensors is corrupted (checksum mismatch)",
-                "evaluate last.safetensors instead (smode eval --checkpoint last)",
+                "use last.safetensors instead (--checkpoint last with eval or fluctuation)",
             ],
         ),
         |w| flip_bit(w, BEST),

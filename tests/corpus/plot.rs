@@ -6,7 +6,7 @@ use crate::harness::*;
 corpus! {
     plot_run_missing: case(
         &["plot", "--run", "runs/nope"],
-        &["directory runs/nope does not exist"],
+        &["runs/nope/progress.csv not found", "pass --run <dir> of a training run"],
     ),
     plot_progress_is_a_directory: with(
         case(

@@ -24,6 +24,23 @@ corpus! {
         ),
         |w| write(w, "type.yaml", "steps: many\n"),
     ),
+    // serde's words for a wrong type are put in a scenario's: null, a section, a number.
+    train_set_null_number: case(
+        &["train", "--set", "infadp.actor_lr=null"],
+        &["infadp.actor_lr", "invalid type: null, expected a number"],
+    ),
+    train_set_number_for_a_section: case(
+        &["train", "--set", "infadp=3"],
+        &["infadp", "expected a section of key: value pairs"],
+    ),
+    train_set_number_beyond_64_bits: case(
+        &["train", "--set", "infadp.batch_size=99999999999999999999"],
+        &["--set infadp.batch_size=99999999999999999999: the number is beyond what any setting holds"],
+    ),
+    train_set_empty_key: case(
+        &["train", "--set", "=3"],
+        &["empty key segment; give KEY=VALUE with a dotted key"],
+    ),
     train_wrong_nested_type: with(
         case(
             &["train", "--scenario", "type.yaml"],
