@@ -165,3 +165,33 @@ pub fn newest_run(out: &Path) -> Result<PathBuf> {
         ))
     })
 }
+
+/// An exclusive claim on a directory for as long as it lives: a run being trained, a grid being
+/// run. It is an advisory lock (flock) on the directory itself, so it leaves no file behind and
+/// the system drops it when the process ends, however it ends.
+#[derive(Debug)]
+pub struct DirLock {
+    _dir: fs::File,
+}
+
+impl DirLock {
+    /// Claim `dir` (which exists) for `what` ("training", "the grid"); refused while another
+    /// smode process holds it.
+    pub fn acquire(dir: &Path, what: &str) -> Result<DirLock> {
+        let f = fs::File::open(dir).map_err(|source| Error::Read {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+        match f.try_lock() {
+            Ok(()) => Ok(DirLock { _dir: f }),
+            Err(fs::TryLockError::WouldBlock) => Err(Error::config(format!(
+                "{} is in use by another smode process ({what}); wait for it to end or stop it, then run this again",
+                dir.display()
+            ))),
+            Err(fs::TryLockError::Error(source)) => Err(Error::Write {
+                path: dir.to_path_buf(),
+                source,
+            }),
+        }
+    }
+}

@@ -125,6 +125,20 @@ fn reduced_lqr_grid_end_to_end_and_resume() {
         assert_eq!(col("episodes"), "3", "{}", run.display());
         assert_eq!((col("tar"), col("fluctuation")), (&row[3], &row[4]));
     }
+
+    // A second grid process on the same directory (here this test, holding smode's lock on
+    // it) is refused before it writes anything.
+    let held = std::fs::File::open(&dir).unwrap();
+    held.try_lock().unwrap();
+    let grid_file = std::fs::read(dir.join("grid.yaml")).unwrap();
+    let o = smode(&args, tmp.path());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("is in use by another smode process (the grid)"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(dir.join("grid.yaml")).unwrap(), grid_file);
 }
 
 fn png_size(path: &Path) -> (u32, u32) {

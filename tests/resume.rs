@@ -474,6 +474,24 @@ fn resume_refuses_changes_and_finished_runs() {
     );
     assert!(!cwd.join("runs/r/progress.csv").exists());
     std::fs::write(cwd.join("runs/r/progress.csv"), &before).unwrap();
+    // While another process holds the run (here this test, through the same advisory lock on
+    // the directory that smode takes), a resume is refused and writes nothing.
+    {
+        let held = std::fs::File::open(cwd.join("runs/r")).unwrap();
+        held.try_lock().unwrap();
+        one_line_error(
+            &["--steps", "800", "--quiet"],
+            "runs/r is in use by another smode process (training)",
+        );
+        assert_eq!(
+            std::fs::read(cwd.join("runs/r/progress.csv")).unwrap(),
+            before
+        );
+        assert_eq!(
+            std::fs::read(cwd.join("runs/r/config.yaml")).unwrap(),
+            config
+        );
+    }
     // Without a saved buffer the run still continues (refilling the buffer first).
     let o = smode(
         &[

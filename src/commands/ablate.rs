@@ -68,6 +68,8 @@ fn run_local(cli: &Cli, grid: &Grid, jobs_n: usize) -> Result<()> {
     let env = cfg.env;
     std::fs::create_dir_all(&out)
         .with_context(|| format!("cannot create {}; pass a writable --out", out.display()))?;
+    // A second grid process on this directory would retrain (and remove) the first one's runs.
+    let _claim = smode::rundir::DirLock::acquire(out, "the grid")?;
     write_atomic(
         &out.join("grid.yaml"),
         serde_yaml_ng::to_string(&cfg)?.as_bytes(),
