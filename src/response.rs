@@ -57,9 +57,15 @@ pub struct NoiseResponse {
 /// entries of the observation at every [`RESPONSE_STRIDE`]-th step that has `lags` recorded
 /// steps after it. Step 0 is left out: there the filters pass their first input through and a
 /// recurrent state starts from zero, which is not how the policy runs afterwards.
+///
+/// `task_filter`: β of the task's own observation filter (`env_config.obs_filter`), whose
+/// output the episodes recorded. The noise enters before it, so the perturbation is of the raw
+/// observation: the policy reads it as (1 − β)·β^k·ε at lag k, as it would read it through a
+/// deployment filter of the same β.
 pub fn noise_response(
     actor: &dyn Actor,
     filters: &DeployFilters,
+    task_filter: Option<f64>,
     episodes: &[Vec<Vec<f64>>],
     sensor_dims: usize,
     lags: usize,
@@ -71,7 +77,7 @@ pub fn noise_response(
         for t in 0..obs.len() {
             if t > 0 && t.is_multiple_of(RESPONSE_STRIDE) && t + lags < obs.len() && sensor_dims > 0
             {
-                let h = impulse_response(&policy, &obs[t..=t + lags], sensor_dims)?;
+                let h = impulse_response(&policy, &obs[t..=t + lags], sensor_dims, task_filter)?;
                 acc.add(&h);
             }
             policy.act(&obs[t])?;
@@ -81,33 +87,45 @@ pub fn noise_response(
 }
 
 /// H_0..H_K (each flattened, act_dim × sensor_dims) for a policy about to read `obs[0]`, with
-/// `obs[1..]` read after it.
+/// `obs[1..]` read after it; `task_filter` as in [`noise_response`].
 fn impulse_response(
     policy: &Policy,
     obs: &[Vec<f64>],
     sensor_dims: usize,
+    task_filter: Option<f64>,
 ) -> Result<Vec<Vec<f64>>> {
     let n = 2 * sensor_dims;
     let mut copies = Copies::of(policy, n)?;
     let mut out = Vec::with_capacity(obs.len());
     for (k, o) in obs.iter().enumerate() {
-        let inputs: Vec<Vec<f64>> = (0..n)
-            .map(|c| if k == 0 { perturbed(o, c) } else { o.clone() })
-            .collect();
+        // How much of a raw perturbation at lag 0 the policy reads at lag k.
+        let share = match task_filter {
+            Some(b) => (1.0 - b) * b.powi(k as i32),
+            None if k == 0 => 1.0,
+            None => 0.0,
+        };
+        let inputs: Vec<Vec<f64>> = (0..n).map(|c| perturbed_by(o, c, share)).collect();
         let actions = copies.act(&inputs)?;
         out.push(difference(&actions, sensor_dims));
     }
     Ok(out)
 }
 
-/// Copy `c` of an observation: copy 2j reads o_j + ε, copy 2j + 1 reads o_j − ε.
-fn perturbed(o: &[f64], c: usize) -> Vec<f64> {
+/// Copy `c`'s perturbation of entry c / 2: copy 2j reads o_j + ε, copy 2j + 1 reads o_j − ε,
+/// each scaled by `share`.
+fn nudge(c: usize, share: f64) -> f64 {
+    share
+        * if c.is_multiple_of(2) {
+            RESPONSE_EPS
+        } else {
+            -RESPONSE_EPS
+        }
+}
+
+/// Copy `c` of an observation with `share` of its perturbation ([`nudge`]).
+fn perturbed_by(o: &[f64], c: usize, share: f64) -> Vec<f64> {
     let mut x = o.to_vec();
-    x[c / 2] += if c.is_multiple_of(2) {
-        RESPONSE_EPS
-    } else {
-        -RESPONSE_EPS
-    };
+    x[c / 2] += nudge(c, share);
     x
 }
 
@@ -233,13 +251,25 @@ impl ClosedLoopMeter {
             return Ok(());
         }
         let snap = env.snapshot();
-        for e in &mut self.envs {
-            e.restore(&snap)?;
+        // With the task's own observation filter the noise enters before it: a raw
+        // perturbation ε moves the filter's output, and so its memory, by (1 − β)·ε, which
+        // the copy's filter then carries on (its memory ends the snapshot).
+        let share = env.obs_filter_beta().map_or(1.0, |b| 1.0 - b);
+        for (c, e) in self.envs.iter_mut().enumerate() {
+            match env.obs_filter_beta() {
+                Some(_) => {
+                    let mut s = snap.clone();
+                    let memory = s.len() - self.sensor_dims;
+                    s[memory + c / 2] += nudge(c, share);
+                    e.restore(&s)?;
+                }
+                None => e.restore(&snap)?,
+            }
             e.set_noise_rng(env.noise_rng().clone());
         }
         let n = self.envs.len();
         let mut copies = Copies::of(policy, n)?;
-        let mut inputs: Vec<Vec<f64>> = (0..n).map(|c| perturbed(obs, c)).collect();
+        let mut inputs: Vec<Vec<f64>> = (0..n).map(|c| perturbed_by(obs, c, share)).collect();
         let lags = self.acc.lags;
         let mut g = Vec::with_capacity(lags + 1);
         for k in 0..=lags {
@@ -411,7 +441,7 @@ mod tests {
     #[test]
     fn memoryless_policy_has_no_lagged_response() {
         let (_v, net) = mlp(4, 2);
-        let r = noise_response(&net, &DeployFilters::default(), &episodes(4), 4, 6).unwrap();
+        let r = noise_response(&net, &DeployFilters::default(), None, &episodes(4), 4, 6).unwrap();
         // Steps 5, 10 and 15 of each 23-step episode have 6 steps after them.
         assert_eq!(r.samples, 6);
         assert!(
@@ -436,8 +466,9 @@ mod tests {
             action: Some(beta),
             obs: None,
         };
-        let r = noise_response(&net, &filters, &episodes(3), 3, lags).unwrap();
-        let bare = noise_response(&net, &DeployFilters::default(), &episodes(3), 3, lags).unwrap();
+        let r = noise_response(&net, &filters, None, &episodes(3), 3, lags).unwrap();
+        let bare =
+            noise_response(&net, &DeployFilters::default(), None, &episodes(3), 3, lags).unwrap();
         for k in 1..=lags {
             let ratio = r.energy[k] / r.energy[k - 1];
             assert!((ratio - beta * beta).abs() < 1e-9, "lag {k}: {ratio}");
@@ -468,7 +499,7 @@ mod tests {
     #[test]
     fn episodes_shorter_than_the_lags_give_no_samples() {
         let (_v, net) = mlp(3, 1);
-        let r = noise_response(&net, &DeployFilters::default(), &episodes(3), 3, 40).unwrap();
+        let r = noise_response(&net, &DeployFilters::default(), None, &episodes(3), 3, 40).unwrap();
         assert_eq!(r.samples, 0);
         assert!(r.jitter_factor.is_nan());
     }

@@ -168,7 +168,7 @@ fn closed_loop_response_is_the_chain_rule_through_the_plant() {
     );
     // The open-loop response of the same memoryless policy has nothing after lag 0.
     let episodes = vec![tr.rows.iter().map(|row| row.obs.clone()).collect()];
-    let open = noise_response(&net, &DeployFilters::default(), &episodes, 1, lags).unwrap();
+    let open = noise_response(&net, &DeployFilters::default(), None, &episodes, 1, lags).unwrap();
     assert!(open.energy[1..].iter().all(|&e| e == 0.0));
 }
 
@@ -190,7 +190,7 @@ fn closed_loop_equals_open_loop_where_the_plant_ignores_the_action() {
     let (tr, meter) = closed_loop(&net, 0.0, &gaussian(0.3), lags);
     let closed = meter.finish();
     let episodes = vec![tr.rows.iter().map(|row| row.obs.clone()).collect()];
-    let open = noise_response(&net, &DeployFilters::default(), &episodes, 1, lags).unwrap();
+    let open = noise_response(&net, &DeployFilters::default(), None, &episodes, 1, lags).unwrap();
     assert_eq!(closed.samples, open.samples);
     assert!(
         open.lagged_share() > 1e-3,
@@ -213,4 +213,59 @@ fn a_wrong_number_of_task_copies_is_refused() {
         .err()
         .expect("one copy for one entry");
     assert!(err.to_string().contains("expected 2"), "{err}");
+}
+
+/// A task's own observation filter (`env_config.obs_filter`) and a deployment filter of the same
+/// β put the same low-pass between the raw noisy observation and the policy, so both responses,
+/// open loop and closed loop, must be the same: the noise, and the perturbation, enter before
+/// either filter.
+#[test]
+fn a_task_observation_filter_is_measured_from_the_raw_observation() {
+    let (_v, net) = mlp();
+    let (beta, c, lags) = (0.5, 20.0, 5);
+    let noise = gaussian(0.2);
+    let run = |task: Option<f64>, deploy: &DeployFilters| {
+        let envs = (0..2)
+            .map(|_| NoisyEnv::new(Echo::boxed(c), noise.clone(), 0).with_obs_filter(task))
+            .collect();
+        let mut meter = ClosedLoopMeter::new(envs, 1, lags).unwrap();
+        let tr = trace(
+            &net,
+            Echo::boxed(c),
+            noise.clone(),
+            task,
+            1,
+            3,
+            0.1,
+            deploy,
+            Some(&mut meter),
+        )
+        .unwrap();
+        let episodes = vec![tr.rows.iter().map(|row| row.obs.clone()).collect()];
+        let open = noise_response(&net, deploy, task, &episodes, 1, lags).unwrap();
+        (open, meter.finish())
+    };
+    let (open_task, closed_task) = run(Some(beta), &DeployFilters::default());
+    let deploy = DeployFilters {
+        obs: Some(beta),
+        ..DeployFilters::default()
+    };
+    let (open_deploy, closed_deploy) = run(None, &deploy);
+    assert!(
+        open_task.energy[1] > 1e-3 * open_task.energy[0],
+        "the filter spreads the perturbation over later steps: {:?}",
+        open_task.energy
+    );
+    for (what, a, b) in [
+        ("open loop", &open_task, &open_deploy),
+        ("closed loop", &closed_task, &closed_deploy),
+    ] {
+        assert_eq!(a.samples, b.samples, "{what}");
+        for (k, (x, y)) in a.energy.iter().zip(&b.energy).enumerate() {
+            assert!(
+                (x - y).abs() <= 1e-6 * y.abs().max(1e-12),
+                "{what}, lag {k}: task filter {x} vs deployment filter {y}"
+            );
+        }
+    }
 }

@@ -145,7 +145,7 @@ fn trace_run(
         closed.as_mut(),
     )?;
     let response = match a.response_lags {
-        Some(lags) => Some(response(run, &tr, filters, sensor_dims, lags)?),
+        Some(lags) => Some(response(run, &tr, filters, obs_filter, sensor_dims, lags)?),
         None => None,
     };
     let closed = match closed {
@@ -249,11 +249,13 @@ fn print_responses(
     }
 }
 
-/// The noise response of `run`'s policy behind `filters` along the traced episodes.
+/// The noise response of `run`'s policy behind `filters` (and the task's observation filter of
+/// β `obs_filter`, whose output the trace recorded) along the traced episodes.
 fn response(
     run: &TrainedRun,
     tr: &Trace,
     filters: &DeployFilters,
+    obs_filter: Option<f64>,
     sensor_dims: usize,
     lags: usize,
 ) -> Result<NoiseResponse> {
@@ -264,7 +266,14 @@ fn response(
         }
         episodes[row.episode].push(row.obs.clone());
     }
-    let r = noise_response(run.actor.as_ref(), filters, &episodes, sensor_dims, lags)?;
+    let r = noise_response(
+        run.actor.as_ref(),
+        filters,
+        obs_filter,
+        &episodes,
+        sensor_dims,
+        lags,
+    )?;
     if r.samples == 0 {
         let longest = episodes.iter().map(|e| e.len()).max().unwrap_or(0);
         bail!(

@@ -255,6 +255,11 @@ impl NoisyEnv {
         self
     }
 
+    /// β of the observation filter, if the env has one.
+    pub fn obs_filter_beta(&self) -> Option<f64> {
+        self.filter.as_ref().map(LowPass::beta)
+    }
+
     /// Sensor entries of the observation (all but the task's clean tail).
     fn sensor_dim(&self) -> usize {
         self.inner.obs_dim() - self.inner.clean_obs_tail()

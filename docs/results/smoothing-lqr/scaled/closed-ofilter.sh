@@ -1,0 +1,15 @@
+#!/bin/bash
+# The observation filter in training measured again with the meter that perturbs the raw
+# observation before the task's filter (session 31's fix), at 0.2, 0.4 and 0.6.
+cd /work/exp/lqr-more
+bin=/work/exp/lqr-more/smode-meterfix
+closed=/work/main/docs/results/smode-readings/closed/closed.sh
+for l in 0.2 0.4 0.6; do
+  rm -rf oflinks$l; mkdir -p oflinks$l
+  for d in /work/exp/lqr-smooth/ablation-lqr-smoothing/runs/mlp-ofilter0.5-noise$l-s*; do
+    ln -s "$d" oflinks$l/$(basename $d)
+  done
+  echo "closed ofilter $l start $(date -u +%T)" >> times.log
+  bash $closed $bin oflinks$l closed/closed-ofilter-$l.csv closed/traces-ofilter $l uniform 2> closed/closed-ofilter-$l.err
+  echo "closed ofilter $l end $(date -u +%T)" >> times.log
+done
