@@ -205,7 +205,13 @@ impl Scenario {
     /// A saved file is complete: a key missing from it would silently take the task's default,
     /// so one cut short (or not written by `smode train`) is refused (`check_saved_complete`).
     pub fn load_saved(path: &Path, overrides: &[(String, String)]) -> Result<Scenario> {
-        let saved = read_yaml(path)?;
+        // smode wrote this file: damage to it is fixed by restoring it, not by editing.
+        let saved = read_yaml(path).map_err(|e| match e {
+            Error::Config(msg) => {
+                Error::config(format!("{msg}; restore the run's config.yaml or retrain"))
+            }
+            e => e,
+        })?;
         check_saved_complete(&saved).map_err(|key| {
             Error::config(format!(
                 "{} lacks `{key}`: it is cut short or was not written by smode train; restore the run's config.yaml or retrain",
@@ -532,7 +538,7 @@ fn read_yaml(p: &Path) -> Result<Value> {
     }
     if !v.is_mapping() {
         return Err(Error::config(format!(
-            "{}: a scenario must be a YAML mapping of keys to values",
+            "{}: a scenario must be a YAML mapping of keys to values (lines such as `env: lqr`)",
             p.display()
         )));
     }

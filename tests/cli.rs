@@ -759,6 +759,27 @@ fn deployment_filters_are_checked_and_get_their_own_folder() {
     assert!(f(&rows[0], "fluctuation_mean").is_finite());
     assert_eq!(f(&rows[0], "action_filter_beta"), 0.5);
     assert_eq!(rows[0]["obs_filter_beta"], "");
+    // Another seed than the run's goes beside the run's own evaluation, not over it; the run's
+    // own seed given explicitly is the default folder.
+    let plain = ["eval", "--run", d, "--episodes", "2"];
+    let o = smode(&plain, t.path());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let own = std::fs::read(dir.join("eval/gaussian-0/eval.csv")).unwrap();
+    for seed in ["5", "0"] {
+        let args: Vec<&str> = ["--seed", seed].iter().chain(&plain).copied().collect();
+        let o = smode(&args, t.path());
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    assert!(dir.join("eval/gaussian-0-seed5/eval.csv").is_file());
+    assert!(!dir.join("eval/gaussian-0-seed0").exists());
+    assert_eq!(
+        std::fs::read(dir.join("eval/gaussian-0/eval.csv")).unwrap(),
+        own
+    );
+    let args = ["--seed", "5", "fluctuation", "--run", d, "--episodes", "1"];
+    let o = smode(&args, t.path());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(dir.join("fluctuation/gaussian-0-seed5/trace.csv").is_file());
 }
 
 /// `smode fluctuation --response-lags K`: a K out of range or longer than the episodes is one

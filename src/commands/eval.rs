@@ -43,7 +43,10 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
         .noise
         .with_overrides(a.noise_kind, a.noise.as_deref(), run.scenario.env)
         .map_err(anyhow::Error::msg)?;
-    let leaf = leaf(&noise, &a.checkpoint, a.stateless) + &filters.suffix();
+    let seed = cli.seed.unwrap_or(run.scenario.seed);
+    let leaf = leaf(&noise, &a.checkpoint, a.stateless)
+        + &seed_suffix(seed, run.scenario.seed)
+        + &filters.suffix();
     let out_dir = dir.join("eval").join(leaf);
     if let Some(file) = out_dir.ancestors().find(|p| p.is_file()) {
         anyhow::bail!(
@@ -60,7 +63,6 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
             dir.display()
         );
     }
-    let seed = cli.seed.unwrap_or(run.scenario.seed);
     let (ev, filter) = evaluate_run(&run, a, noise.clone(), seed, &filters)?;
     write_results(&run, &out_dir, &noise, &ev, filter.as_ref(), &filters)?;
     println!(
@@ -154,6 +156,15 @@ fn refuse_controller_flags(cli: &Cli, a: &EvalArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// `-seed<S>` for an evaluation at another seed than the run's own (`--seed`), so evaluations
+/// at several seeds sit side by side instead of replacing each other.
+pub(super) fn seed_suffix(seed: u64, run_seed: u64) -> String {
+    match seed == run_seed {
+        true => String::new(),
+        false => format!("-seed{seed}"),
+    }
 }
 
 fn leaf(noise: &NoiseSpec, checkpoint: &str, stateless: bool) -> String {

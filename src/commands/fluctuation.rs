@@ -152,7 +152,7 @@ fn trace_run(
         Some(m) => Some(closed_response(run, m)?),
         None => None,
     };
-    let leaf = trace_leaf(&noise, &a.checkpoint, filters);
+    let leaf = trace_leaf(&noise, &a.checkpoint, seed, sc.seed, filters);
     let dir = run.dir.join("fluctuation").join(leaf);
     tr.write(&dir)?;
     if let Some(r) = &response {
@@ -192,9 +192,21 @@ fn trace_run(
 
 /// `<kind>-<level>[-best][-afilterβ][-ofilterβ]`, as eval names its folders: the best
 /// checkpoint's traces do not replace the last one's.
-fn trace_leaf(noise: &NoiseSpec, checkpoint: &str, filters: &DeployFilters) -> String {
+fn trace_leaf(
+    noise: &NoiseSpec,
+    checkpoint: &str,
+    seed: u64,
+    run_seed: u64,
+    filters: &DeployFilters,
+) -> String {
     let best = if checkpoint == "best" { "-best" } else { "" };
-    format!("{}-{}{best}{}", noise.kind, noise.level, filters.suffix())
+    let seeded = super::eval::seed_suffix(seed, run_seed);
+    format!(
+        "{}-{}{best}{seeded}{}",
+        noise.kind,
+        noise.level,
+        filters.suffix()
+    )
 }
 
 /// With `--closed-loop`, the meter and its 2 × `sensor_dims` copies of the run's task under

@@ -241,9 +241,16 @@ corpus! {
     eval_malformed_config: with(
         case(
             &["eval", "--run", "runs/lqr"],
-            &["config.yaml", "malformed YAML"],
+            &["config.yaml", "malformed YAML", "restore the run's config.yaml or retrain"],
         ),
         |w| edit(w, CONFIG, |b| [&b[..], b"\nnets: [\n"].concat()),
+    ),
+    eval_config_not_a_mapping: with(
+        case(
+            &["eval", "--run", "runs/lqr"],
+            &["a scenario must be a YAML mapping", "restore the run's config.yaml or retrain"],
+        ),
+        |w| write(w, CONFIG, "step,reward\n0,1\n"),
     ),
     eval_run_dir_read_only: Case {
         access: read_only_access,
