@@ -54,7 +54,7 @@ fn parse_columns(label: &str, text: &str, origin: &str, suffix: &str) -> Result<
     let col = |name: &str| {
         header.iter().position(|h| *h == name).ok_or_else(|| {
             Error::config(format!(
-                "{origin} has no {name} column; it is not an smode progress.csv"
+                "{origin} has no {name} column; it is not an smode progress.csv: pass --run <dir> of a training run"
             ))
         })
     };

@@ -20,6 +20,7 @@ pub fn run(cli: &Cli, a: &FluctuationArgs) -> Result<()> {
         );
     }
     check_args(a)?;
+    super::plot::refuse_repeated_runs(&a.run)?;
     // Load everything first: a bad run directory fails before anything is written.
     let runs = a
         .run

@@ -9,6 +9,7 @@ pub fn run(cli: &Cli, a: &PlotArgs) -> Result<()> {
     if cli.seed.is_some() {
         bail!("--seed does not apply to plot: a figure draws what the runs recorded; drop --seed");
     }
+    refuse_repeated_runs(&a.run)?;
     let out = match (&a.out, a.run.as_slice()) {
         (Some(p), _) => p.clone(),
         (None, [one]) => one.join("progress.png"),
@@ -61,6 +62,22 @@ pub fn run(cli: &Cli, a: &PlotArgs) -> Result<()> {
     }
     if !cli.quiet {
         eprintln!("smode: wrote {}", out.display());
+    }
+    Ok(())
+}
+
+/// One run given twice (`--run X --run X`, or two spellings of one directory) would be traced
+/// or drawn twice under one name: a slip, not an overlay.
+pub(super) fn refuse_repeated_runs(runs: &[std::path::PathBuf]) -> Result<()> {
+    let key = |p: &std::path::PathBuf| std::fs::canonicalize(p).unwrap_or_else(|_| p.clone());
+    for (i, r) in runs.iter().enumerate() {
+        if let Some(first) = runs[..i].iter().find(|q| key(q) == key(r)) {
+            bail!(
+                "--run {} is given twice (as {} too); name each run once",
+                r.display(),
+                first.display()
+            );
+        }
     }
     Ok(())
 }

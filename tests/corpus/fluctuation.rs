@@ -3,6 +3,10 @@
 use crate::harness::*;
 
 corpus! {
+    fluctuation_run_twice: case(
+        &["fluctuation", "--run", "runs/lqr", "--run", "runs/lqr/"],
+        &["is given twice", "name each run once"],
+    ),
     fluctuation_run_dir_read_only: Case {
         access: read_only_access,
         ..with(

@@ -4,6 +4,10 @@
 use crate::harness::*;
 
 corpus! {
+    plot_run_twice: case(
+        &["plot", "--run", "runs/lqr", "--run", "./runs/lqr", "--out", "x.png"],
+        &["is given twice", "name each run once"],
+    ),
     plot_run_missing: case(
         &["plot", "--run", "runs/nope"],
         &["runs/nope/progress.csv not found", "pass --run <dir> of a training run"],
@@ -30,7 +34,7 @@ corpus! {
         |w| write(w, "notes.png", "my notes"),
     ),
     plot_several_runs_without_out: case(
-        &["plot", "--run", "runs/lqr", "--run", "runs/lqr"],
+        &["plot", "--run", "runs/lqr", "--run", "runs/other"],
         &["--out FILE.png is required"],
     ),
     plot_run_dir_read_only: Case {
