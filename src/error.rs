@@ -85,11 +85,16 @@ fn corrupted_advice(path: &std::path::Path) -> &'static str {
 fn io_advice(e: &std::io::Error, writing: bool) -> &'static str {
     use std::io::ErrorKind as K;
     match (e.kind(), writing) {
-        (K::PermissionDenied, true) => "; make the folder writable, or write elsewhere (--out)",
+        (K::PermissionDenied, true) => "; make the folder writable, or write elsewhere",
         (K::PermissionDenied, false) => "; make the file readable to this user",
-        (K::NotFound, true) => "; create its folder first, or write elsewhere (--out)",
+        (K::NotFound, true) => "; create its folder first, or write elsewhere",
         (K::NotFound, false) => "; check the path",
-        (K::IsADirectory, _) => "; it is a directory: give a file's path",
+        (K::IsADirectory, _) => "; a directory stands where a file belongs: move it away",
+        (K::NotADirectory, _) => "; a file stands where a folder belongs: move it away",
+        (K::AlreadyExists, true) => {
+            "; something already stands there (a file, or a link to nowhere): move it away"
+        }
+        (K::InvalidFilename, _) => "; a name in the path is too long or not allowed: shorten it",
         (K::StorageFull, _) => "; free some disk space and run the command again",
         _ => "",
     }

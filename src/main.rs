@@ -64,13 +64,13 @@ fn main() -> ExitCode {
 }
 
 /// The error and its causes joined by ": " on one line. A typed error that already shows its
-/// source in its own message (`cannot write X: <io error>`) also reports it as its cause; that
-/// repeat is dropped.
+/// source in its own message (`cannot write X: <io error>; <the fix>`) also reports it as its
+/// cause; that repeat is dropped.
 fn one_line(e: &anyhow::Error) -> String {
     let mut parts: Vec<String> = Vec::new();
     for cause in e.chain() {
         let s = cause.to_string();
-        if parts.last().is_some_and(|p| p.ends_with(&s)) {
+        if parts.last().is_some_and(|p| p.contains(&s)) {
             continue;
         }
         parts.push(s);

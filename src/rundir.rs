@@ -166,32 +166,45 @@ pub fn newest_run(out: &Path) -> Result<PathBuf> {
     })
 }
 
-/// An exclusive claim on a directory for as long as it lives: a run being trained, a grid being
-/// run. It is an advisory lock (flock) on the directory itself, so it leaves no file behind and
-/// the system drops it when the process ends, however it ends.
+/// A claim on a directory for as long as it lives: a run being trained, a grid being run. It
+/// is an advisory lock (flock) on the directory itself, so it leaves no file behind and the
+/// system drops it when the process ends, however it ends. Where the filesystem cannot lock
+/// (some network and FUSE mounts answer ENOLCK or EOPNOTSUPP), no lock is taken and the work
+/// goes on unguarded, as it did before locks existed.
 #[derive(Debug)]
 pub struct DirLock {
-    _dir: fs::File,
+    _dir: Option<fs::File>,
 }
 
 impl DirLock {
-    /// Claim `dir` (which exists) for `what` ("training", "the grid"); refused while another
-    /// smode process holds it.
+    /// Claim `dir` (which exists) alone, for `what` ("training", "the grid"); refused while
+    /// another smode process holds it, alone or shared.
     pub fn acquire(dir: &Path, what: &str) -> Result<DirLock> {
+        Self::take(dir, what, false)
+    }
+
+    /// Claim `dir` beside others who share it (the cells of one grid), refused while a process
+    /// holds it alone (a local run of the whole grid).
+    pub fn share(dir: &Path, what: &str) -> Result<DirLock> {
+        Self::take(dir, what, true)
+    }
+
+    fn take(dir: &Path, what: &str, shared: bool) -> Result<DirLock> {
         let f = fs::File::open(dir).map_err(|source| Error::Read {
             path: dir.to_path_buf(),
             source,
         })?;
-        match f.try_lock() {
-            Ok(()) => Ok(DirLock { _dir: f }),
+        let locked = match shared {
+            true => f.try_lock_shared(),
+            false => f.try_lock(),
+        };
+        match locked {
+            Ok(()) => Ok(DirLock { _dir: Some(f) }),
             Err(fs::TryLockError::WouldBlock) => Err(Error::config(format!(
                 "{} is in use by another smode process ({what}); wait for it to end or stop it, then run this again",
                 dir.display()
             ))),
-            Err(fs::TryLockError::Error(source)) => Err(Error::Write {
-                path: dir.to_path_buf(),
-                source,
-            }),
+            Err(fs::TryLockError::Error(_)) => Ok(DirLock { _dir: None }),
         }
     }
 }

@@ -84,13 +84,9 @@ pub fn train(sc: &Scenario, dir: &Path, quiet: bool) -> Result<TrainOutcome> {
     )
 }
 
-/// Train with the scenario's algorithm, as `opts` says.
+/// Train with the scenario's algorithm, as `opts` says. The caller holds `dir`'s
+/// [`crate::rundir::DirLock`], so no other process trains in it meanwhile.
 pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<TrainOutcome> {
-    // Two processes training one directory would each overwrite the other's files.
-    let _claim = match dir.is_dir() {
-        true => Some(crate::rundir::DirLock::acquire(dir, "training")?),
-        false => None,
-    };
     let trainer = if opts.resume {
         let t = Trainer::resume(sc, dir, opts)?;
         // `train --resume --steps` may raise the budget: the run's config says so only once

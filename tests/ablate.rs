@@ -128,17 +128,52 @@ fn reduced_lqr_grid_end_to_end_and_resume() {
 
     // A second grid process on the same directory (here this test, holding smode's lock on
     // it) is refused before it writes anything.
-    let held = std::fs::File::open(&dir).unwrap();
-    held.try_lock().unwrap();
-    let grid_file = std::fs::read(dir.join("grid.yaml")).unwrap();
+    {
+        let held = std::fs::File::open(&dir).unwrap();
+        held.try_lock().unwrap();
+        let grid_file = std::fs::read(dir.join("grid.yaml")).unwrap();
+        let o = smode(&more, tmp.path());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(
+            err.contains("is in use by another smode process (the grid)"),
+            "{err}"
+        );
+        assert_eq!(std::fs::read(dir.join("grid.yaml")).unwrap(), grid_file);
+    }
+
+    // A result no evaluation gives (NaN, or another run's row) is evaluated again.
+    let two = dir.join("runs/smode-noise0-s0/result.csv");
+    for bad in ["smode,0,0,NaN,inf,3,0.1", "baseline,0.5,7,999,0.1,3,0.1"] {
+        let text = format!("variant,noise,seed,tar,fluctuation,episodes,wall_s\n{bad}\n");
+        std::fs::write(&two, &text).unwrap();
+        let o = smode(&more, tmp.path());
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let now = std::fs::read_to_string(&two).unwrap();
+        let row: Vec<&str> = now.lines().nth(1).unwrap().split(',').collect();
+        assert_eq!(&row[..3], ["smode", "0", "0"], "{now}");
+        assert!(row[3].parse::<f64>().unwrap().is_finite(), "{now}");
+    }
+
+    // A result written before result.csv had its `episodes` column, with its checkpoints
+    // pruned (as the committed grids are), counts at grid.yaml's episode count: it is kept, not
+    // trained again; at another count, with nothing to evaluate, the grid says so.
+    let old = "variant,noise,seed,tar,fluctuation,wall_s\nbaseline,0.6,1,-50.5,0.02,1.0\n";
+    std::fs::write(&one, old).unwrap();
+    std::fs::remove_dir_all(dir.join("runs/baseline-noise0.6-s1/checkpoints")).unwrap();
+    let o = smode(&more, tmp.path());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read_to_string(&one).unwrap(), old);
+    let table = std::fs::read_to_string(dir.join("ablation.csv")).unwrap();
+    assert!(table.contains("baseline,0.6,1,-50.5,0.02"), "{table}");
     let o = smode(&args, tmp.path());
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(
-        err.contains("is in use by another smode process (the grid)"),
+        err.contains("baseline-noise0.6-s1 has a result over another episode count"),
         "{err}"
     );
-    assert_eq!(std::fs::read(dir.join("grid.yaml")).unwrap(), grid_file);
+    assert_eq!(std::fs::read_to_string(&one).unwrap(), old);
 }
 
 fn png_size(path: &Path) -> (u32, u32) {
@@ -450,7 +485,7 @@ fn bad_ablation_requests_fail_cleanly() {
         ),
         (
             vec!["ablate", "--env", "lqr", "--what", "nets"],
-            "lqr has --what regularisers, spectral-norm",
+            "lqr has --what regularisers, spectral-norm, smoothing (--what table3, td3 run without --env)",
         ),
         (
             vec![

@@ -291,6 +291,32 @@ pub struct Job {
     pub dir: PathBuf,
     /// Episodes of the run's final evaluation (the grid's `eval_episodes`).
     pub eval_episodes: usize,
+    /// `eval_episodes` of the grid.yaml already in the grid's directory, if any: the count of
+    /// results written before `result.csv` recorded its own.
+    pub earlier_episodes: Option<usize>,
+}
+
+/// Two spellings of one level (`level1` and 0.1 on LQR) would plan one run twice, and two
+/// workers would train it at once.
+fn planned_once(jobs: &[Job], env: EnvKind) -> Result<()> {
+    for (i, j) in jobs.iter().enumerate() {
+        if let Some(k) = jobs[..i].iter().find(|k| k.dir == j.dir) {
+            let name = j.dir.file_name().map(|n| n.to_string_lossy());
+            return Err(Error::config(format!(
+                "levels: two entries are the same level {} of {env} (run {} twice); give it once",
+                k.level,
+                name.unwrap_or_default()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// `eval_episodes` of the grid.yaml an earlier invocation left in `out` (None: no readable one).
+fn earlier_eval_episodes(out: &Path) -> Option<usize> {
+    let text = std::fs::read_to_string(out.join("grid.yaml")).ok()?;
+    let v: serde_yaml_ng::Value = serde_yaml_ng::from_str(&text).ok()?;
+    usize::try_from(v.get("eval_episodes")?.as_u64()?).ok()
 }
 
 /// Build every run's scenario up front, so a bad setting fails before anything trains.
@@ -335,6 +361,7 @@ pub fn plan(cfg: &AblationConfig, what: What, out: &Path) -> Result<Vec<Job>> {
                     scenario,
                     dir,
                     eval_episodes: cfg.eval_episodes,
+                    earlier_episodes: None,
                 });
             }
         }
@@ -450,11 +477,14 @@ impl Grid {
         };
         // Every run's scenario is the task's built-in one with the grid's `set:` values
         // applied, resolved as overrides (whose origin reads "command line"): name the file.
-        let jobs = plan(&cfg, what, &out).map_err(|e| {
+        let mut jobs = plan(&cfg, what, &out).map_err(|e| {
             let e = e.to_string();
             let e = e.strip_prefix("command line: ").unwrap_or(&e).to_string();
             Error::config(format!("{origin}: set: {e}"))
         })?;
+        planned_once(&jobs, env)?;
+        let earlier = earlier_eval_episodes(&out);
+        jobs.iter_mut().for_each(|j| j.earlier_episodes = earlier);
         named_arms_have_cells(&cfg, what, &jobs)
             .map_err(|e| Error::config(format!("{origin}: {e}")))?;
         if cfg.mpc_baseline && !env.has_model() {
@@ -574,18 +604,26 @@ fn grid_text(req: &GridRequest) -> Result<(String, String)> {
     if let Some((name, text)) = what.builtin_grid(env) {
         return Ok((name.to_string(), text.to_string()));
     }
-    let other: Vec<&str> = What::all()
-        .iter()
-        .filter(|w| w.builtin_grid(env).is_some())
-        .map(|w| w.name())
-        .collect();
+    // The grids that span tasks take no --env, so they are named apart.
+    let names = |spans: bool| -> Vec<&str> {
+        What::all()
+            .iter()
+            .filter(|w| w.spans_tasks() == spans && w.builtin_grid(env).is_some())
+            .map(|w| w.name())
+            .collect()
+    };
+    let (other, spanning) = (names(false), names(true));
+    let without_env = match spanning.is_empty() {
+        true => String::new(),
+        false => format!(" (--what {} run without --env)", spanning.join(", ")),
+    };
     if other.is_empty() {
         return Err(Error::config(format!(
-            "no built-in ablation grid for {env}; pass --config <grid.yaml>"
+            "no built-in ablation grid for {env}{without_env}; pass --config <grid.yaml>"
         )));
     }
     Err(Error::config(format!(
-        "no built-in ablation grid for {env} --what {what}; {env} has --what {}, or pass --config <grid.yaml>",
+        "no built-in ablation grid for {env} --what {what}; {env} has --what {}{without_env}, or pass --config <grid.yaml>",
         other.join(", ")
     )))
 }

@@ -11,7 +11,7 @@ use super::grid::{AblationConfig, Job};
 use crate::control::mpc::{MpcConfig, evaluate_mpc};
 use crate::envs::EnvConfig;
 use crate::metrics::evaluate;
-use crate::rundir::{CHECKPOINT_DIR, CONFIG_FILE, write_atomic};
+use crate::rundir::{CHECKPOINT_DIR, CONFIG_FILE, DirLock, write_atomic};
 use crate::{Error, Result};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -41,24 +41,43 @@ fn result_fields(job: &Job) -> Option<HashMap<String, String>> {
 }
 
 /// The finished run's result, if it has one evaluated over the job's episode count (a result
-/// of another count, or of an unknown one, is evaluated again: it is not this grid's).
+/// of another count is evaluated again: it is not this grid's). A result from before the
+/// `episodes` column has the count of the grid.yaml beside it, and where that is gone too, it
+/// stands: a finished run is never trained again for want of a number.
 pub fn read_result(job: &Job) -> Option<RunResult> {
     let f = result_fields(job)?;
-    let episodes: usize = f.get("episodes")?.parse().ok()?;
-    (episodes == job.eval_episodes).then_some(())?;
+    let episodes = match f.get("episodes") {
+        Some(e) => Some(e.parse::<usize>().ok()?),
+        None => job.earlier_episodes,
+    };
+    if episodes.is_some_and(|e| e != job.eval_episodes) {
+        return None;
+    }
+    // A row of another run, or numbers no evaluation gives, is damage: evaluate again.
+    let level: f64 = f.get("noise")?.parse().ok()?;
+    let seed: u64 = f.get("seed")?.parse().ok()?;
+    if f.get("variant")? != &job.variant || level != job.level || seed != job.seed {
+        return None;
+    }
+    let tar: f64 = f.get("tar")?.parse().ok()?;
+    let fluctuation: f64 = f.get("fluctuation")?.parse().ok()?;
+    if !(tar.is_finite() && fluctuation.is_finite()) {
+        return None;
+    }
     Some(RunResult {
         variant: job.variant.clone(),
         level: job.level,
         seed: job.seed,
-        tar: f.get("tar")?.parse().ok()?,
-        fluctuation: f.get("fluctuation")?.parse().ok()?,
+        tar,
+        fluctuation,
     })
 }
 
 /// The `wall_s` a run's `result.csv` recorded, if any (results written before smode recorded
 /// it have none).
 fn recorded_seconds(job: &Job) -> Option<f64> {
-    result_fields(job)?.get("wall_s")?.parse().ok()
+    let s: f64 = result_fields(job)?.get("wall_s")?.parse().ok()?;
+    (s.is_finite() && s >= 0.0).then_some(s)
 }
 
 /// The summed `wall_s` of the finished runs that recorded one, and how many did.
@@ -116,9 +135,27 @@ pub fn start_of(job: &Job) -> Start {
 /// returns [`Error::Interrupted`]; the run has no `result.csv` yet.
 pub fn run_job(job: &Job, stop: Option<Arc<AtomicBool>>) -> Result<RunResult> {
     let start = std::time::Instant::now();
-    // A run evaluated again (another episode count) keeps what its training cost.
-    let earlier_s = recorded_seconds(job).unwrap_or(0.0);
+    // Claimed before anything in it is read or removed: another process on this run (a cell
+    // submitted twice, a grid beside a cell) must not start it afresh under a running one.
+    std::fs::create_dir_all(&job.dir).map_err(|source| Error::Write {
+        path: job.dir.clone(),
+        source,
+    })?;
+    let _claim = DirLock::acquire(&job.dir, "training")?;
     let from = start_of(job);
+    if from == Start::Fresh && result_fields(job).is_some() {
+        // A result of another episode count (or unreadable), and no checkpoint left to
+        // evaluate again: training it afresh would replace a finished run.
+        return Err(Error::config(format!(
+            "{} has a result over another episode count (or a damaged one) and no checkpoint to evaluate again; give the grid's earlier eval_episodes, or remove the directory to train it again",
+            job.dir.display()
+        )));
+    }
+    // A run evaluated again (another episode count) keeps what its training cost.
+    let earlier_s = match from {
+        Start::Trained => recorded_seconds(job).unwrap_or(0.0),
+        _ => 0.0,
+    };
     if from == Start::Fresh {
         fresh_dir(job)?;
     }
@@ -159,17 +196,20 @@ pub fn run_job(job: &Job, stop: Option<Arc<AtomicBool>>) -> Result<RunResult> {
 }
 
 /// An empty run directory holding the planned `config.yaml`.
+/// The directory itself stays (its lock is on it); what an earlier attempt left goes.
 fn fresh_dir(job: &Job) -> Result<()> {
-    if job.dir.exists() {
-        std::fs::remove_dir_all(&job.dir).map_err(|source| Error::Write {
-            path: job.dir.clone(),
-            source,
-        })?;
-    }
-    std::fs::create_dir_all(&job.dir).map_err(|source| Error::Write {
+    let werr = |source| Error::Write {
         path: job.dir.clone(),
         source,
-    })?;
+    };
+    for entry in std::fs::read_dir(&job.dir).map_err(werr)? {
+        let path = entry.map_err(werr)?.path();
+        let removed = match path.is_dir() && !path.is_symlink() {
+            true => std::fs::remove_dir_all(&path),
+            false => std::fs::remove_file(&path),
+        };
+        removed.map_err(|source| Error::Write { path, source })?;
+    }
     write_atomic(
         &job.dir.join(CONFIG_FILE),
         job.scenario.to_yaml().as_bytes(),

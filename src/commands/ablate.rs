@@ -148,6 +148,8 @@ fn mpc_baseline(cli: &Cli, grid: &Grid, jobs_n: usize) -> Result<Option<ablation
 fn run_cell(cli: &Cli, grid: &Grid, index: usize) -> Result<()> {
     let job = slurm::cell(grid, index)?;
     slurm::Plan::of(grid).check(&grid.out)?;
+    // Cells share the grid (each claims its own run), but not with a local run of all of it.
+    let _grid = smode::rundir::DirLock::share(&grid.out, "the grid")?;
     if let Some(r) = ablation::run::read_result(job) {
         println!(
             "cell {index}: already finished (TAR {:.3}) in {}",
@@ -202,6 +204,9 @@ fn submit(a: &AblateArgs, grid: &Grid) -> Result<()> {
             grid.out.display()
         )
     })?;
+    // Not while a local run of the grid holds it (both would train its runs); running cells
+    // share it, so missing cells can be submitted beside them.
+    drop(smode::rundir::DirLock::share(&grid.out, "the grid")?);
     write_atomic(
         &grid.out.join("grid.yaml"),
         serde_yaml_ng::to_string(&grid.cfg)?.as_bytes(),

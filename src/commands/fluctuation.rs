@@ -191,8 +191,8 @@ fn trace_run(
     Ok((dir, action, state))
 }
 
-/// `<kind>-<level>[-best][-afilterβ][-ofilterβ]`, as eval names its folders: the best
-/// checkpoint's traces do not replace the last one's.
+/// `<kind>-<level>[-best][-seed<S>][-afilterβ][-ofilterβ]`, as eval names its folders: the
+/// best checkpoint's traces, or another seed's, do not replace the last one's at the run's seed.
 fn trace_leaf(
     noise: &NoiseSpec,
     checkpoint: &str,
@@ -338,7 +338,10 @@ fn trace_mpc(
     let env: Box<dyn Env> = smode::envs::make_env(sc.env, &sc.env_config)?;
     let seed = cli.seed.unwrap_or(sc.seed);
     let tr = trace_controller(&mut mpc, env, a.episodes, seed, a.cutoff)?;
-    let dir = run.dir.join("fluctuation").join("mpc");
+    let dir = run
+        .dir
+        .join("fluctuation")
+        .join(format!("mpc{}", super::eval::seed_suffix(seed, sc.seed)));
     tr.write(&dir)?;
     print_summary("mpc (true state, noise-free)", &tr, &dir);
     let label = "mpc (noise-free reference)".to_string();

@@ -52,7 +52,9 @@ fn check_out(out: &Path) -> Result<()> {
             p.display()
         );
     }
-    if out.exists() {
+    // An empty file (a `mktemp`) holds nothing to lose.
+    let empty = std::fs::metadata(out).is_ok_and(|m| m.len() == 0);
+    if out.exists() && !empty {
         let mut head = [0u8; TRACE_HEADER.len()];
         let is_trace = std::fs::File::open(out)
             .and_then(|mut f| f.read_exact(&mut head))

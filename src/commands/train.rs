@@ -46,8 +46,11 @@ pub fn run(cli: &Cli, a: &TrainArgs) -> Result<()> {
 
     let base = match &a.name {
         Some(n) => {
-            if n.is_empty() || n.contains('/') || n.starts_with('.') {
-                bail!("--name '{n}': use a plain directory name without '/'");
+            if n.is_empty() || n.contains('/') || n.starts_with('.') || n.contains(char::is_control)
+            {
+                bail!(
+                    "--name {n:?}: use a plain directory name, without '/', a leading '.' or control characters"
+                );
             }
             n.clone()
         }
@@ -92,21 +95,16 @@ fn resume(cli: &Cli, a: &TrainArgs, dir: &Path, overrides: &[(String, String)]) 
     if a.name.is_some() {
         bail!("--resume continues the run in its own directory; drop --name");
     }
-    if let Some(out) = &cli.out {
+    // A missing run is named as such below.
+    if let Some(out) = cli.out.as_ref().filter(|_| dir.is_dir()) {
         // --out may name the folder that holds the run (as it did when the run started); any
         // other folder would be ignored.
-        let parent = dir.parent().map(|p| {
-            if p.as_os_str().is_empty() {
-                Path::new(".")
-            } else {
-                p
-            }
-        });
-        let holds = match (
-            std::fs::canonicalize(out),
-            parent.map(std::fs::canonicalize),
-        ) {
-            (Ok(o), Some(Ok(p))) => o == p,
+        // The run's own path made absolute first: `--resume .` has "" as its parent.
+        let parent = std::fs::canonicalize(dir)
+            .ok()
+            .and_then(|d| d.parent().map(Path::to_path_buf));
+        let holds = match (std::fs::canonicalize(out), parent) {
+            (Ok(o), Some(p)) => o == p,
             _ => false,
         };
         if !holds {
@@ -165,6 +163,8 @@ fn run_training(cli: &Cli, a: &TrainArgs, sc: &Scenario, dir: &Path, resume: boo
         save_buffer: a.save_buffer,
         stop: Some(stop),
     };
+    // Two processes training one run would each overwrite the other's files.
+    let _claim = smode::rundir::DirLock::acquire(dir, "training")?;
     let outcome = trainer::train_with(sc, dir, &opts)
         .with_context(|| format!("training run {}", dir.display()))?;
     println!(

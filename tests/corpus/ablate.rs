@@ -3,6 +3,11 @@
 use crate::harness::*;
 
 corpus! {
+    // `level1` is LQR's 0.1: one level spelled twice would plan one run twice.
+    ablate_one_level_spelled_twice: case(
+        &["ablate", "--env", "lqr", "--levels", "level1,0.1", "--steps", "1100"],
+        &["levels: two entries are the same level 0.1 of lqr", "give it once"],
+    ),
     ablate_unknown_what: case(
         &["ablate", "--what", "everything"],
         &["unknown ablation 'everything'"],

@@ -153,7 +153,7 @@ corpus! {
     ),
     train_name_with_slash: case(
         &["train", "--name", "../escape"],
-        &["--name '../escape'"],
+        &["--name \"../escape\""],
     ),
     train_out_is_a_file: with(
         case(

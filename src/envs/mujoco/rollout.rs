@@ -85,12 +85,12 @@ fn read_actions(path: &Path, act_dim: usize) -> Result<Vec<Vec<f64>>> {
     Ok(actions)
 }
 
-/// Replay `actions_csv` from `init_state_json` on `task` and write `out_csv`.
-/// Returns the number of steps written.
 /// The first columns of a trace's header: an existing file that starts otherwise is not a
 /// trace, and `smode rollout` refuses to replace it.
 pub const TRACE_HEADER: &str = "step,reward,terminated,truncated";
 
+/// Replay `actions_csv` from `init_state_json` on `task` and write `out_csv`.
+/// Returns the number of steps written.
 pub fn rollout(
     task: Task,
     init_state_json: &Path,
