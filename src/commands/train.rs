@@ -77,11 +77,12 @@ pub fn run(cli: &Cli, a: &TrainArgs) -> Result<()> {
     write_atomic(&dir.join(CONFIG_FILE), sc.to_yaml().as_bytes())?;
     if !cli.quiet {
         eprintln!(
-            "smode: training {} on {} with {algo} for {} steps -> {}",
+            "smode: training {} on {} with {algo} for {} steps -> {} (matrix kernels: {})",
             sc.net,
             sc.env,
             sc.steps,
-            dir.display()
+            dir.display(),
+            smode::nets::kernels::matmul_kernels()
         );
     }
     run_training(cli, a, &sc, &dir, false)

@@ -31,7 +31,7 @@ pub use adam::{AdamConsts, adam_step};
 pub use gelu::{gelu, gelu_derivative};
 pub use linear::{LinearAct, dense, stacked_linear};
 pub use reversal_drive::{reversal_drive, reversal_drive_reference};
-pub use shared::{compute_threads, fused_enabled, set_compute_threads};
+pub use shared::{compute_threads, fused_enabled, matmul_kernels, set_compute_threads};
 pub use smode_ode::smode_ode;
 pub use smode_ode_fwd::{OdeLeak, OdeSpec};
 pub use synaptic_drive::{synaptic_drive, synaptic_drive_reference};

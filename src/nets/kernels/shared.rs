@@ -25,6 +25,24 @@ pub fn fused_enabled() -> bool {
     })
 }
 
+/// The kernel family gemm runs the matrix products on here, as it picks it at run time: its
+/// AVX-512 kernels need the `avx512` feature (default) and the CPU's AVX-512F. The choice
+/// changes the floating-point summation order, so a seed's run reproduces bit for bit only on
+/// the same family (docs/reliability.md, "Same seed, same numbers").
+pub fn matmul_kernels() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if cfg!(feature = "avx512") && std::arch::is_x86_feature_detected!("avx512f") {
+            return "AVX-512";
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            return "AVX2+FMA";
+        }
+    }
+    "generic"
+}
+
 /// Threads the fused kernels may use (0: not set, follow candle's own count). Set once by the
 /// binary from `--threads`; candle itself is then kept on one thread, because its element-wise
 /// ops synchronise their workers with spinning barriers, which cost more than they save at RL
