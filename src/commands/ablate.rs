@@ -149,6 +149,13 @@ fn run_cell(cli: &Cli, grid: &Grid, index: usize) -> Result<()> {
     let job = slurm::cell(grid, index)?;
     slurm::Plan::of(grid).check(&grid.out)?;
     // Cells share the grid (each claims its own run), but not with a local run of all of it.
+    // A cell run by hand may be the grid's first.
+    std::fs::create_dir_all(&grid.out).with_context(|| {
+        format!(
+            "cannot create {}; pass a writable --out",
+            grid.out.display()
+        )
+    })?;
     let _grid = smode::rundir::DirLock::share(&grid.out, "the grid")?;
     if let Some(r) = ablation::run::read_result(job) {
         println!(
