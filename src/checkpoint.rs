@@ -89,6 +89,26 @@ pub fn save_with_meta(
     write_atomic(path, &bytes)
 }
 
+/// Metadata key of the matrix-kernel families a run was trained on, in the order they were first
+/// used ("AVX-512", or "AVX2+FMA;AVX-512" for a run resumed on another machine; `;` so that a
+/// CSV column can hold the list unquoted): gemm picks its
+/// kernels by CPU, and they sum in different orders, so a seed reproduces a run bit for bit only
+/// on the families it names (docs/reliability.md, "Same seed, same numbers").
+pub const KERNELS_KEY: &str = "matmul_kernels";
+
+/// The [`KERNELS_KEY`] entry of a run continued on `now` after `earlier` (`None`: a checkpoint
+/// that did not record it, named "unrecorded").
+pub fn kernel_history(earlier: Option<&str>, now: &str) -> String {
+    let mut families: Vec<&str> = match earlier {
+        Some(e) => e.split(';').filter(|f| !f.is_empty()).collect(),
+        None => vec!["unrecorded"],
+    };
+    if !families.contains(&now) {
+        families.push(now);
+    }
+    families.join(";")
+}
+
 /// Metadata key of the integrity checksum. Checkpoints written before it existed lack it and
 /// load unchecked.
 pub const CHECKSUM_KEY: &str = "checksum";
@@ -296,4 +316,24 @@ pub fn load_into(
         var.set(&t.to_dtype(var.dtype())?)?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::kernel_history;
+
+    #[test]
+    fn kernel_history_appends_a_new_family_once() {
+        assert_eq!(kernel_history(Some("AVX2+FMA"), "AVX2+FMA"), "AVX2+FMA");
+        assert_eq!(
+            kernel_history(Some("AVX2+FMA"), "AVX-512"),
+            "AVX2+FMA;AVX-512"
+        );
+        assert_eq!(
+            kernel_history(Some("AVX2+FMA;AVX-512"), "AVX2+FMA"),
+            "AVX2+FMA;AVX-512"
+        );
+        assert_eq!(kernel_history(None, "AVX-512"), "unrecorded;AVX-512");
+        assert_eq!(kernel_history(Some(""), "generic"), "generic");
+    }
 }

@@ -317,17 +317,33 @@ pub fn run_episodes(
 
 /// `eval.csv`: one row summarising an evaluation.
 pub fn eval_csv(noise: &crate::envs::NoiseSpec, ev: &Evaluation) -> Result<String> {
-    eval_csv_with(noise, ev, None, &DeployFilters::default())
+    eval_csv_with(noise, ev, None, &DeployFilters::default(), None)
+}
+
+/// Which weights an evaluation ran and on what: `eval.csv`'s last three columns for a trained
+/// run. The kernel families matter because the same seed gives other numbers on another one
+/// (docs/reliability.md, "Same seed, same numbers").
+#[derive(Debug, Clone, PartialEq)]
+pub struct Provenance {
+    /// The step the evaluated checkpoint was written at (its header's `step`).
+    pub checkpoint_step: Option<u64>,
+    /// The families that trained the checkpoint (its `matmul_kernels` entry; `None`: not
+    /// recorded, a checkpoint of an older smode).
+    pub trained_on: Option<String>,
+    /// The family this evaluation ran on.
+    pub evaluated_on: String,
 }
 
 /// `eval.csv` with the filter diagnostics of a recurrent actor as extra columns: the stateless
 /// TAR and fluctuation of the same episodes, carried over stateless fluctuation, and per state
-/// layer its retention and time constant in steps (`retention_l1`, `tau_steps_l1`, ...).
+/// layer its retention and time constant in steps (`retention_l1`, `tau_steps_l1`, ...), then
+/// the deployment filters' β when any ran, then the [`Provenance`] columns when given.
 pub fn eval_csv_with(
     noise: &crate::envs::NoiseSpec,
     ev: &Evaluation,
     filter: Option<&FilterReport>,
     filters: &DeployFilters,
+    provenance: Option<&Provenance>,
 ) -> Result<String> {
     let mut w = csv::Writer::from_writer(vec![]);
     let mut header: Vec<String> = [
@@ -376,6 +392,19 @@ pub fn eval_csv_with(
         header.extend(["action_filter_beta", "obs_filter_beta"].map(String::from));
         row.push(beta(filters.action));
         row.push(beta(filters.obs));
+    }
+    if let Some(p) = provenance {
+        header.extend(
+            [
+                "checkpoint_step",
+                "trained_on_kernels",
+                "evaluated_on_kernels",
+            ]
+            .map(String::from),
+        );
+        row.push(p.checkpoint_step.map(|s| s.to_string()).unwrap_or_default());
+        row.push(p.trained_on.clone().unwrap_or_default());
+        row.push(p.evaluated_on.clone());
     }
     w.write_record(&header)?;
     w.write_record(&row)?;

@@ -281,6 +281,7 @@ impl<'a> Trainer<'a> {
     fn restore(&mut self, point: ResumePoint) -> Result<()> {
         let ResumePoint {
             path,
+            kernels,
             tensors,
             state: s,
         } = point;
@@ -315,7 +316,8 @@ impl<'a> Trainer<'a> {
             interval: self.sc.eval.interval,
             stride: self.envs.len() as u64,
         };
-        self.rec.resume(s.step, due, best, s.wall_s)
+        self.rec
+            .resume(s.step, due, best, s.wall_s, kernels.as_deref())
     }
 
     /// The buffer saved with the checkpoint at this step.

@@ -721,3 +721,93 @@ fn physics_faults_are_counted_by_the_training_envs() {
     again.restore(&saved, &tensors).unwrap();
     assert_eq!(again.faults, 1);
 }
+
+/// Every checkpoint names the matrix-kernel families that trained it, a run resumed on another
+/// family says so and keeps both, and eval.csv records the checkpoint's step and families.
+#[test]
+fn checkpoints_and_eval_csv_record_the_kernel_families() {
+    use ::smode::checkpoint::{self, Header, KERNELS_KEY};
+    let here = ::smode::nets::kernels::matmul_kernels();
+    let tmp = tempfile::tempdir().unwrap();
+    let cwd = tmp.path();
+    let args = with_name(
+        &[
+            "--env",
+            "lqr",
+            "--net",
+            "smode",
+            "--steps",
+            "400",
+            "--set",
+            "eval.interval=200",
+            "--set",
+            "eval.episodes=2",
+        ],
+        "r",
+    );
+    ok(&smode(&args, cwd), "short smode run");
+    let ckpt = cwd.join("runs/r/checkpoints");
+    let entry = |file: &str| checkpoint::verify(&ckpt.join(file)).unwrap()[KERNELS_KEY].clone();
+    assert_eq!(entry("last.safetensors"), here);
+    assert_eq!(entry("best.safetensors"), here);
+
+    // The same run as if trained elsewhere up to here: a family this machine does not have.
+    let last = ckpt.join("last.safetensors");
+    let loaded = checkpoint::load(&last).unwrap();
+    let m = &loaded.meta;
+    let header = Header {
+        env: m["env"].clone(),
+        net: m["net"].clone(),
+        algo: m["algo"].clone(),
+        obs_dim: m["obs_dim"].parse().unwrap(),
+        act_dim: m["act_dim"].parse().unwrap(),
+        step: m["step"].parse().unwrap(),
+    };
+    let mut extra = m.clone();
+    extra.insert(KERNELS_KEY.into(), "other-family".into());
+    checkpoint::save_with_meta(&last, &header, &loaded.tensors, &extra).unwrap();
+    let o = smode(
+        &[
+            "--out", "runs", "--quiet", "train", "--resume", "runs/r", "--steps", "600",
+        ],
+        cwd,
+    );
+    ok(&o, "resume on another family");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("up to step 400 on other-family matrix kernels")
+            && err.contains(&format!("continues on {here}")),
+        "{err}"
+    );
+    assert_eq!(entry("last.safetensors"), format!("other-family;{here}"));
+
+    let o = smode(
+        &["--quiet", "eval", "--run", "runs/r", "--episodes", "2"],
+        cwd,
+    );
+    ok(&o, "eval");
+    let eval_dir = std::fs::read_dir(cwd.join("runs/r/eval"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let text = std::fs::read_to_string(eval_dir.join("eval.csv")).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let cols: Vec<&str> = lines[0].split(',').collect();
+    let vals: Vec<&str> = lines[1].split(',').collect();
+    let n = cols.len();
+    assert_eq!(
+        &cols[n - 3..],
+        &[
+            "checkpoint_step",
+            "trained_on_kernels",
+            "evaluated_on_kernels"
+        ]
+    );
+    assert_eq!(
+        &vals[n - 3..],
+        &["600", &format!("other-family;{here}"), here],
+        "{text}"
+    );
+}

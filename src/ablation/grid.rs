@@ -182,6 +182,12 @@ impl What {
                     .join(", ")
             ));
         }
+        // The arms below would be planned once, but grid.yaml would list the name twice.
+        let twice =
+            (0..names.len()).find_map(|i| names[..i].contains(&names[i]).then(|| &names[i]));
+        if let Some(twice) = twice {
+            return Err(format!("variants: '{twice}' is given twice; give it once"));
+        }
         Ok(all
             .into_iter()
             .filter(|a| names.is_empty() || names.iter().any(|n| n == &a.name))

@@ -192,7 +192,12 @@ fn write_results(
             out_dir.display()
         )
     })?;
-    let text = smode::metrics::eval_csv_with(noise, ev, filter, filters)?;
+    let provenance = smode::metrics::Provenance {
+        checkpoint_step: run.header.get("step").and_then(|s| s.parse().ok()),
+        trained_on: run.header.get(smode::checkpoint::KERNELS_KEY).cloned(),
+        evaluated_on: smode::nets::kernels::matmul_kernels().to_string(),
+    };
+    let text = smode::metrics::eval_csv_with(noise, ev, filter, filters, Some(&provenance))?;
     write_atomic(&out_dir.join("eval.csv"), text.as_bytes())?;
     let optimal = run.optimal_return()?;
     let text = smode::metrics::episodes_csv(ev, |x0| optimal.as_ref().map(|f| f(x0)))?;

@@ -136,11 +136,22 @@ fn resume(cli: &Cli, a: &TrainArgs, dir: &Path, overrides: &[(String, String)]) 
             "--resume: {key} would change from {was} to {now}; only --steps may change when resuming"
         );
     }
-    smode::trainer::resume::continuable(dir, wanted.steps).map_err(|e| match e {
+    let at = smode::trainer::resume::continuable(dir, wanted.steps).map_err(|e| match e {
         // A damaged checkpoint names itself; the two plain refusals say which flag they answer.
         smode::Error::Config(msg) => anyhow::anyhow!("--resume: {msg}"),
         other => other.into(),
     })?;
+    // A warning, not a refusal: the run goes on correctly, only not as it would have here.
+    let here = smode::nets::kernels::matmul_kernels();
+    let last = at.kernels.as_deref().and_then(|k| k.rsplit(';').next());
+    if last != Some(here) {
+        eprintln!(
+            "smode: note: {} was trained up to step {} on {} matrix kernels and continues on {here}, so it will not match a run trained on one of them bit for bit (docs/reliability.md)",
+            dir.display(),
+            at.step,
+            last.unwrap_or("unrecorded")
+        );
+    }
     if !cli.quiet {
         eprintln!(
             "smode: resuming {} on {} up to step {} in {}",

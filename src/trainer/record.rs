@@ -15,6 +15,7 @@ use crate::checkpoint::{self, Header};
 use crate::envs::NoisyEnv;
 use crate::metrics::{Evaluation, evaluate_with};
 use crate::nets::Actor;
+use crate::nets::kernels::matmul_kernels;
 use crate::params::{SEED_EVAL_ENV, SEED_EVAL_NOISE, sub_seed};
 use crate::rundir::{CHECKPOINT_DIR, PROGRESS_FILE, write_atomic};
 use crate::scenario::Scenario;
@@ -238,6 +239,9 @@ pub struct Recorder {
     log: ProgressLog,
     ckpt_dir: PathBuf,
     pub header: Header,
+    /// The checkpoints' [`checkpoint::KERNELS_KEY`] entry: this process's family, after those
+    /// of the run's earlier processes when it was resumed.
+    kernels: String,
     start: Instant,
     best_tar: f64,
     last_tar: f64,
@@ -257,6 +261,7 @@ impl Recorder {
             log: ProgressLog::new(dir, metric_names, stateless),
             ckpt_dir: dir.join(CHECKPOINT_DIR),
             header,
+            kernels: matmul_kernels().to_string(),
             start: Instant::now(),
             best_tar: f64::NEG_INFINITY,
             last_tar: f64::NAN,
@@ -272,10 +277,19 @@ impl Recorder {
         })
     }
 
-    /// Continue an interrupted run: its rows up to `step`, its best TAR and its clock.
+    /// Continue an interrupted run: its rows up to `step`, its best TAR, its clock, and the
+    /// kernel families that trained it (`kernels`, its checkpoint's entry).
     /// `due` as [`ProgressLog::resume`].
-    pub fn resume(&mut self, step: u64, due: EvalsDue, best_tar: f64, wall_s: f64) -> Result<()> {
+    pub fn resume(
+        &mut self,
+        step: u64,
+        due: EvalsDue,
+        best_tar: f64,
+        wall_s: f64,
+        kernels: Option<&str>,
+    ) -> Result<()> {
         self.log.resume(step, due)?;
+        self.kernels = checkpoint::kernel_history(kernels, matmul_kernels());
         self.best_tar = best_tar;
         self.start = Instant::now()
             .checked_sub(Duration::from_secs_f64(wall_s.max(0.0)))
@@ -300,6 +314,11 @@ impl Recorder {
         self.last_fluct
     }
 
+    /// The metadata every checkpoint of the run carries beside its header.
+    fn meta(&self) -> HashMap<String, String> {
+        HashMap::from([(checkpoint::KERNELS_KEY.to_string(), self.kernels.clone())])
+    }
+
     pub fn checkpoint_dir(&self) -> &Path {
         &self.ckpt_dir
     }
@@ -313,7 +332,8 @@ impl Recorder {
     ) -> Result<PathBuf> {
         self.header.step = step;
         let path = self.ckpt_dir.join("last.safetensors");
-        let meta = HashMap::from([("resume".to_string(), resume.to_string())]);
+        let mut meta = self.meta();
+        meta.insert("resume".to_string(), resume.to_string());
         checkpoint::save_with_meta(&path, &self.header, tensors, &meta)?;
         Ok(path)
     }
@@ -358,7 +378,7 @@ impl Recorder {
         if ev.tar > self.best_tar {
             self.best_tar = ev.tar;
             let path = self.ckpt_dir.join("best.safetensors");
-            checkpoint::save(&path, &self.header, tensors)?;
+            checkpoint::save_with_meta(&path, &self.header, tensors, &self.meta())?;
         }
         self.last_tar = ev.tar;
         self.last_fluct = ev.fluct;

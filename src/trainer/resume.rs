@@ -11,7 +11,7 @@ use serde_json::Value;
 
 use crate::algos::replay::ReplayMeta;
 use crate::algos::saved::RngState;
-use crate::checkpoint::{self, Header};
+use crate::checkpoint::{self, Header, KERNELS_KEY};
 use crate::rundir::CHECKPOINT_DIR;
 use crate::{Error, Result};
 
@@ -51,14 +51,25 @@ pub struct ResumeState {
 /// An interrupted run's `last.safetensors`: every tensor and the loop's state.
 pub struct ResumePoint {
     pub path: PathBuf,
+    /// Its [`KERNELS_KEY`] entry (`None`: written before smode recorded it).
+    pub kernels: Option<String>,
     pub tensors: HashMap<String, Tensor>,
     pub state: ResumeState,
 }
 
-/// The step the run in `dir` continues from, checked without loading its tensors: its last
+/// Where an interrupted run stands: the step its last checkpoint holds, and the matrix-kernel
+/// families that trained it up to there (`None` for a checkpoint written before smode recorded
+/// them).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Continuation {
+    pub step: u64,
+    pub kernels: Option<String>,
+}
+
+/// Where the run in `dir` continues from, checked without loading its tensors: its last
 /// checkpoint exists, is intact, and is before the budget `steps`. `smode train --resume` asks
 /// this before it rewrites the run's config; [`read`] asks it again.
-pub fn continuable(dir: &Path, steps: u64) -> Result<u64> {
+pub fn continuable(dir: &Path, steps: u64) -> Result<Continuation> {
     let path = dir.join(CHECKPOINT_DIR).join("last.safetensors");
     if !path.is_file() {
         return Err(Error::config(format!(
@@ -73,7 +84,10 @@ pub fn continuable(dir: &Path, steps: u64) -> Result<u64> {
             "the run already reached step {at} of {steps}; pass a larger --steps to train further"
         )));
     }
-    Ok(at)
+    Ok(Continuation {
+        step: at,
+        kernels: meta.get(KERNELS_KEY).cloned(),
+    })
 }
 
 /// Read the resume point of the run in `dir`, checked against this run: the same task, net,
@@ -103,6 +117,7 @@ pub fn read(dir: &Path, header: &Header, steps: u64) -> Result<ResumePoint> {
     let state = parse(text).map_err(bad)?;
     Ok(ResumePoint {
         path: path.clone(),
+        kernels: loaded.meta.get(KERNELS_KEY).cloned(),
         tensors: loaded.tensors,
         state,
     })

@@ -8,6 +8,10 @@ corpus! {
         &["ablate", "--env", "lqr", "--levels", "level1,0.1", "--steps", "1100"],
         &["levels: two entries are the same level 0.1 of lqr", "give it once"],
     ),
+    ablate_one_variant_given_twice: case(
+        &["ablate", "--env", "lqr", "--variants", "smode,smode", "--steps", "1100"],
+        &["variants: 'smode' is given twice; give it once"],
+    ),
     ablate_unknown_what: case(
         &["ablate", "--what", "everything"],
         &["unknown ablation 'everything'"],
