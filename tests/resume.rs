@@ -552,10 +552,8 @@ fn resume_without_the_flag_keeps_saving_the_buffer() {
 
 /// SmODE runs log a stateless evaluation beside the carried one; a run whose progress.csv was
 /// written before those columns existed resumes in its own layout instead of being refused.
-#[test]
-fn resume_keeps_a_progress_csv_without_the_stateless_columns() {
-    let tmp = tempfile::tempdir().unwrap();
-    let cwd = tmp.path();
+/// `runs/r`: SmODE on LQR for 400 steps, evaluated (2 episodes) at 200 and 400.
+fn short_smode_run(cwd: &Path) {
     let args = with_name(
         &[
             "--env",
@@ -572,6 +570,13 @@ fn resume_keeps_a_progress_csv_without_the_stateless_columns() {
         "r",
     );
     ok(&smode(&args, cwd), "short smode run");
+}
+
+#[test]
+fn resume_keeps_a_progress_csv_without_the_stateless_columns() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cwd = tmp.path();
+    short_smode_run(cwd);
     let csv = cwd.join("runs/r/progress.csv");
     let text = std::fs::read_to_string(&csv).unwrap();
     let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
@@ -730,22 +735,7 @@ fn checkpoints_and_eval_csv_record_the_kernel_families() {
     let here = ::smode::nets::kernels::matmul_kernels();
     let tmp = tempfile::tempdir().unwrap();
     let cwd = tmp.path();
-    let args = with_name(
-        &[
-            "--env",
-            "lqr",
-            "--net",
-            "smode",
-            "--steps",
-            "400",
-            "--set",
-            "eval.interval=200",
-            "--set",
-            "eval.episodes=2",
-        ],
-        "r",
-    );
-    ok(&smode(&args, cwd), "short smode run");
+    short_smode_run(cwd);
     let ckpt = cwd.join("runs/r/checkpoints");
     let entry = |file: &str| checkpoint::verify(&ckpt.join(file)).unwrap()[KERNELS_KEY].clone();
     assert_eq!(entry("last.safetensors"), here);
