@@ -82,7 +82,7 @@ pub fn trace(
     filters: &DeployFilters,
     mut closed_loop: Option<&mut ClosedLoopMeter>,
 ) -> Result<Trace> {
-    let mut policy = Policy::with_filters(actor, filters);
+    let mut policy = Policy::with_filters(actor, filters, env.clean_obs_tail());
     let mut meter = RetentionMeter::for_actor(actor);
     let env = noisy_env(env, noise, seed).with_obs_filter(obs_filter);
     let mut tr = trace_with(env, episodes, seed, cutoff, &mut |obs, _, t, env| {

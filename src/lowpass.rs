@@ -42,6 +42,24 @@ impl LowPass {
         self.prev = None;
     }
 
+    /// [`LowPass::apply`] on the first `n` entries of `x` (the sensor part of an observation);
+    /// the rest (a clean tail, such as the task's previous filtered action) passes unchanged:
+    /// it carries no noise, and a filter would only delay it.
+    pub fn apply_head(&mut self, x: &[f64], n: usize) -> Vec<f64> {
+        let n = n.min(x.len());
+        let mut y = self.apply(&x[..n]);
+        y.extend_from_slice(&x[n..]);
+        y
+    }
+
+    /// [`LowPass::peek`] on the first `n` entries of `x`, as [`LowPass::apply_head`].
+    pub fn peek_head(&self, x: &[f64], n: usize) -> Vec<f64> {
+        let n = n.min(x.len());
+        let mut y = self.peek(&x[..n]);
+        y.extend_from_slice(&x[n..]);
+        y
+    }
+
     /// The output for input `x` without advancing the filter.
     pub fn peek(&self, x: &[f64]) -> Vec<f64> {
         match &self.prev {

@@ -50,20 +50,32 @@ pub struct Policy<'a> {
     state: Option<Tensor>,
     obs_filter: Option<LowPass>,
     act_filter: Option<LowPass>,
+    /// Entries at the end of the observation that carry no noise (the task's
+    /// [`crate::envs::Env::clean_obs_tail`]): the observation filter passes them unchanged, as
+    /// the task's own observation filter does.
+    clean_tail: usize,
 }
 
 impl<'a> Policy<'a> {
     pub fn new(actor: &'a dyn Actor) -> Self {
-        Policy::with_filters(actor, &DeployFilters::default())
+        Policy::with_filters(actor, &DeployFilters::default(), 0)
     }
 
-    pub fn with_filters(actor: &'a dyn Actor, f: &DeployFilters) -> Self {
+    /// `clean_tail`: the task's clean observation tail, which the observation filter leaves
+    /// alone.
+    pub fn with_filters(actor: &'a dyn Actor, f: &DeployFilters, clean_tail: usize) -> Self {
         Policy {
             actor,
             state: None,
             obs_filter: f.obs.map(LowPass::new),
             act_filter: f.action.map(LowPass::new),
+            clean_tail,
         }
+    }
+
+    /// The observation's sensor entries, which the observation filter smooths.
+    pub fn sensor_len(&self, obs_len: usize) -> usize {
+        obs_len.saturating_sub(self.clean_tail)
     }
 
     pub fn set_state(&mut self, s: Tensor) {
@@ -90,7 +102,7 @@ impl<'a> Policy<'a> {
     /// What the actor reads at the next [`Policy::act`] on `obs` (the filtered observation).
     pub fn actor_input(&self, obs: &[f64]) -> Vec<f64> {
         match &self.obs_filter {
-            Some(f) => f.peek(obs),
+            Some(f) => f.peek_head(obs, self.sensor_len(obs.len())),
             None => obs.to_vec(),
         }
     }
@@ -103,8 +115,9 @@ impl<'a> Policy<'a> {
     /// Deterministic action in [-1, 1] (tanh of the mean for Gaussian heads), through the
     /// filters.
     pub fn act(&mut self, obs: &[f64]) -> Result<Vec<f64>> {
+        let n = self.sensor_len(obs.len());
         let obs = match &mut self.obs_filter {
-            Some(f) => f.apply(obs),
+            Some(f) => f.apply_head(obs, n),
             None => obs.to_vec(),
         };
         let a = self.act_raw(&obs)?;
@@ -198,7 +211,7 @@ pub fn evaluate_policy(
     carry: bool,
     filters: &DeployFilters,
 ) -> Result<Evaluation> {
-    let mut policy = Policy::with_filters(actor, filters);
+    let mut policy = Policy::with_filters(actor, filters, env.clean_obs_tail());
     run_episodes(env, n, rng, &mut |obs, _true_state, start| {
         if start {
             policy.reset();
@@ -229,7 +242,7 @@ pub fn evaluate_filter(
     filters: &DeployFilters,
 ) -> Result<(Evaluation, Option<FilterReport>)> {
     let rng0 = rng.clone();
-    let mut policy = Policy::with_filters(actor, filters);
+    let mut policy = Policy::with_filters(actor, filters, env.clean_obs_tail());
     let mut meter = RetentionMeter::for_actor(actor);
     env.reseed_noise(noise_seed);
     let ev = run_episodes(env, n, rng, &mut |obs, _true_state, start| {

@@ -72,7 +72,11 @@ pub fn noise_response(
 ) -> Result<NoiseResponse> {
     let mut acc = Accumulator::new(lags);
     for obs in episodes {
-        let mut policy = Policy::with_filters(actor, filters);
+        // What is not perturbed is the clean tail, which the observation filter leaves alone.
+        let clean_tail = obs
+            .first()
+            .map_or(0, |o| o.len().saturating_sub(sensor_dims));
+        let mut policy = Policy::with_filters(actor, filters, clean_tail);
         policy.reset();
         for t in 0..obs.len() {
             if t > 0 && t.is_multiple_of(RESPONSE_STRIDE) && t + lags < obs.len() && sensor_dims > 0
@@ -95,7 +99,7 @@ fn impulse_response(
     task_filter: Option<f64>,
 ) -> Result<Vec<Vec<f64>>> {
     let n = 2 * sensor_dims;
-    let mut copies = Copies::of(policy, n)?;
+    let mut copies = Copies::of(policy, n, obs[0].len())?;
     let mut out = Vec::with_capacity(obs.len());
     for (k, o) in obs.iter().enumerate() {
         // How much of a raw perturbation at lag 0 the policy reads at lag k.
@@ -147,13 +151,16 @@ fn difference(actions: &[Vec<f64>], sensor_dims: usize) -> Vec<f64> {
 /// filter memories at the moment of copying.
 struct Copies<'a> {
     actor: &'a dyn Actor,
+    /// The policy's, so the copies filter what it filters.
+    sensor_len: usize,
     obs_filters: Vec<Option<LowPass>>,
     act_filters: Vec<Option<LowPass>>,
     state: Option<Tensor>,
 }
 
 impl<'a> Copies<'a> {
-    fn of(policy: &Policy<'a>, n: usize) -> Result<Self> {
+    /// `obs_len`: the length of the observations the copies will read.
+    fn of(policy: &Policy<'a>, n: usize, obs_len: usize) -> Result<Self> {
         let (obs_filter, act_filter) = policy.filters();
         let state = match policy.state() {
             Some(s) => Some(s.broadcast_as((n, s.dim(1)?))?.contiguous()?),
@@ -161,6 +168,7 @@ impl<'a> Copies<'a> {
         };
         Ok(Copies {
             actor: policy.actor,
+            sensor_len: policy.sensor_len(obs_len),
             obs_filters: vec![obs_filter.cloned(); n],
             act_filters: vec![act_filter.cloned(); n],
             state,
@@ -174,7 +182,7 @@ impl<'a> Copies<'a> {
         let mut x = Vec::with_capacity(inputs.len() * dim);
         for (o, f) in inputs.iter().zip(self.obs_filters.iter_mut()) {
             let o = match f {
-                Some(f) => f.apply(o),
+                Some(f) => f.apply_head(o, self.sensor_len),
                 None => o.clone(),
             };
             x.extend(o.iter().map(|&v| v as f32));
@@ -268,7 +276,7 @@ impl ClosedLoopMeter {
             e.set_noise_rng(env.noise_rng().clone());
         }
         let n = self.envs.len();
-        let mut copies = Copies::of(policy, n)?;
+        let mut copies = Copies::of(policy, n, obs.len())?;
         let mut inputs: Vec<Vec<f64>> = (0..n).map(|c| perturbed_by(obs, c, share)).collect();
         let lags = self.acc.lags;
         let mut g = Vec::with_capacity(lags + 1);

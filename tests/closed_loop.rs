@@ -19,19 +19,36 @@ const STEPS: usize = 40;
 
 /// One observed scalar x with x_{t+1} = coupling · a_t + 0.4 sin(0.7 t): ∂o_{t+1}/∂a_t is the
 /// coupling, and with coupling 0 the observations do not depend on the policy at all.
+/// With `tail`, the observation is [x_t, a_{t−1}], the last action a clean tail (no noise, as
+/// a task's previous filtered action is).
 struct Echo {
     coupling: f64,
     x: f64,
     t: usize,
+    tail: bool,
+    last_action: f64,
 }
 
 impl Echo {
     fn boxed(coupling: f64) -> Box<dyn Env> {
+        Echo::new(coupling, false)
+    }
+
+    fn new(coupling: f64, tail: bool) -> Box<dyn Env> {
         Box::new(Echo {
             coupling,
             x: 0.0,
             t: 0,
+            tail,
+            last_action: 0.0,
         })
+    }
+
+    fn obs(&self) -> Vec<f64> {
+        match self.tail {
+            true => vec![self.x, self.last_action],
+            false => vec![self.x],
+        }
     }
 }
 
@@ -40,7 +57,10 @@ impl Env for Echo {
         "echo"
     }
     fn obs_dim(&self) -> usize {
-        1
+        1 + usize::from(self.tail)
+    }
+    fn clean_obs_tail(&self) -> usize {
+        usize::from(self.tail)
     }
     fn act_dim(&self) -> usize {
         1
@@ -54,13 +74,15 @@ impl Env for Echo {
     fn reset(&mut self, _rng: &mut ChaCha12Rng) -> Vec<f64> {
         self.x = 0.3;
         self.t = 0;
-        vec![self.x]
+        self.last_action = 0.0;
+        self.obs()
     }
     fn step(&mut self, action: &[f64]) -> smode::Result<Step> {
         self.x = self.coupling * action[0] + 0.4 * (0.7 * self.t as f64).sin();
         self.t += 1;
+        self.last_action = action[0];
         Ok(Step {
-            obs: vec![self.x],
+            obs: self.obs(),
             reward: 0.0,
             terminated: false,
             truncated: self.t >= STEPS,
@@ -71,23 +93,29 @@ impl Env for Echo {
         vec![self.x]
     }
     fn snapshot(&self) -> Vec<f64> {
-        vec![self.x, self.t as f64]
+        vec![self.x, self.t as f64, self.last_action]
     }
     fn restore(&mut self, snap: &[f64]) -> smode::Result<()> {
         self.x = snap[0];
         self.t = snap[1] as usize;
+        self.last_action = snap[2];
         Ok(())
     }
 }
 
 fn mlp() -> (VarMap, MlpActor) {
+    mlp_reading(1)
+}
+
+/// The test MLP for observations of `obs` entries.
+fn mlp_reading(obs: usize) -> (VarMap, MlpActor) {
     let vars = VarMap::new();
     let vb = seeded_var_builder(&vars, 7, DType::F32);
     let cfg = MlpConfig {
         hidden: vec![8, 8],
         ..MlpConfig::default()
     };
-    let net = MlpActor::new(&cfg, 1, 1, Head::Deterministic, vb).unwrap();
+    let net = MlpActor::new(&cfg, obs, 1, Head::Deterministic, vb).unwrap();
     (vars, net)
 }
 
@@ -221,17 +249,28 @@ fn a_wrong_number_of_task_copies_is_refused() {
 /// either filter.
 #[test]
 fn a_task_observation_filter_is_measured_from_the_raw_observation() {
-    let (_v, net) = mlp();
+    task_filter_and_deployment_filter_agree(false);
+}
+
+/// The same where the observation ends in a clean tail (the last action): both filters leave
+/// it alone, and the perturbation and the task filter's memory are the sensor entries only.
+#[test]
+fn a_clean_observation_tail_is_left_to_both_filters() {
+    task_filter_and_deployment_filter_agree(true);
+}
+
+fn task_filter_and_deployment_filter_agree(tail: bool) {
+    let (_v, net) = mlp_reading(1 + usize::from(tail));
     let (beta, c, lags) = (0.5, 20.0, 5);
     let noise = gaussian(0.2);
     let run = |task: Option<f64>, deploy: &DeployFilters| {
         let envs = (0..2)
-            .map(|_| NoisyEnv::new(Echo::boxed(c), noise.clone(), 0).with_obs_filter(task))
+            .map(|_| NoisyEnv::new(Echo::new(c, tail), noise.clone(), 0).with_obs_filter(task))
             .collect();
         let mut meter = ClosedLoopMeter::new(envs, 1, lags).unwrap();
         let tr = trace(
             &net,
-            Echo::boxed(c),
+            Echo::new(c, tail),
             noise.clone(),
             task,
             1,

@@ -32,7 +32,7 @@ fn filtered_policy_is_the_policy_with_the_filter_applied() {
             action: Some(0.6),
             obs: None,
         };
-        let mut filtered = Policy::with_filters(actor.as_ref(), &filters);
+        let mut filtered = Policy::with_filters(actor.as_ref(), &filters, 0);
         let mut plain = Policy::new(actor.as_ref());
         let mut by_hand = LowPass::new(0.6);
         for ep in &episodes {
@@ -49,7 +49,7 @@ fn filtered_policy_is_the_policy_with_the_filter_applied() {
             action: None,
             obs: Some(0.3),
         };
-        let mut filtered = Policy::with_filters(actor.as_ref(), &filters);
+        let mut filtered = Policy::with_filters(actor.as_ref(), &filters, 0);
         let mut plain = Policy::new(actor.as_ref());
         let mut by_hand = LowPass::new(0.3);
         for ep in &episodes {
@@ -65,6 +65,22 @@ fn filtered_policy_is_the_policy_with_the_filter_applied() {
                 );
                 let want = plain.act(&o_bar).unwrap();
                 assert_eq!(filtered.act(o).unwrap(), want, "{net}: observation filter");
+            }
+        }
+
+        // With a clean tail of one entry, the filter smooths the other two only.
+        let mut filtered = Policy::with_filters(actor.as_ref(), &filters, 1);
+        let mut by_hand = LowPass::new(0.3);
+        for ep in &episodes {
+            filtered.reset();
+            plain.reset();
+            by_hand.reset();
+            for o in ep.iter() {
+                let mut o_bar = by_hand.apply(&o[..2]);
+                o_bar.push(o[2]);
+                assert_eq!(filtered.actor_input(o), o_bar, "{net}: clean tail");
+                let want = plain.act(&o_bar).unwrap();
+                assert_eq!(filtered.act(o).unwrap(), want, "{net}: clean tail");
             }
         }
     }
@@ -87,7 +103,7 @@ fn zero_filter_passes_the_policy_through() {
         action: Some(0.0),
         obs: Some(0.0),
     };
-    let mut filtered = Policy::with_filters(actor.as_ref(), &filters);
+    let mut filtered = Policy::with_filters(actor.as_ref(), &filters, 0);
     let mut plain = Policy::new(actor.as_ref());
     for o in observations(5) {
         assert_eq!(filtered.act(&o).unwrap(), plain.act(&o).unwrap());
