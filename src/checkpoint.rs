@@ -89,9 +89,9 @@ pub fn save_with_meta(
     write_atomic(path, &bytes)
 }
 
-/// Metadata key of the matrix-kernel families a run was trained on, in the order they were first
-/// used ("AVX-512", or "AVX2+FMA;AVX-512" for a run resumed on another machine; `;` so that a
-/// CSV column can hold the list unquoted): gemm picks its
+/// Metadata key of the matrix-kernel families a run was trained on, in the order they were used
+/// ("AVX-512", or "AVX2+FMA;AVX-512" for a run resumed on another machine, its last entry the
+/// family of the latest stretch; `;` so that a CSV column can hold the list unquoted): gemm picks its
 /// kernels by CPU, and they sum in different orders, so a seed reproduces a run bit for bit only
 /// on the families it names (docs/reliability.md, "Same seed, same numbers").
 pub const KERNELS_KEY: &str = "matmul_kernels";
@@ -103,7 +103,7 @@ pub fn kernel_history(earlier: Option<&str>, now: &str) -> String {
         Some(e) => e.split(';').filter(|f| !f.is_empty()).collect(),
         None => vec!["unrecorded"],
     };
-    if !families.contains(&now) {
+    if families.last() != Some(&now) {
         families.push(now);
     }
     families.join(";")
@@ -323,15 +323,21 @@ mod tests {
     use super::kernel_history;
 
     #[test]
-    fn kernel_history_appends_a_new_family_once() {
+    fn kernel_history_appends_each_change_of_family() {
         assert_eq!(kernel_history(Some("AVX2+FMA"), "AVX2+FMA"), "AVX2+FMA");
         assert_eq!(
             kernel_history(Some("AVX2+FMA"), "AVX-512"),
             "AVX2+FMA;AVX-512"
         );
         assert_eq!(
-            kernel_history(Some("AVX2+FMA;AVX-512"), "AVX2+FMA"),
+            kernel_history(Some("AVX2+FMA;AVX-512"), "AVX-512"),
             "AVX2+FMA;AVX-512"
+        );
+        // Back on the first family: the list says where each stretch ran, and its last entry
+        // is the latest.
+        assert_eq!(
+            kernel_history(Some("AVX2+FMA;AVX-512"), "AVX2+FMA"),
+            "AVX2+FMA;AVX-512;AVX2+FMA"
         );
         assert_eq!(kernel_history(None, "AVX-512"), "unrecorded;AVX-512");
         assert_eq!(kernel_history(Some(""), "generic"), "generic");

@@ -29,6 +29,16 @@ runs = args[0]
 out_csv = args[1] if len(args) > 1 else None
 keep_seeds = {int(s) for s in opts["--seeds"]} if "--seeds" in opts else None
 only = set(opts["--only"]) if "--only" in opts else None
+
+
+def number_or_text(v):
+    # eval.csv's text columns (noise_kind, the kernel families) stay text; an empty one too.
+    try:
+        return float(v)
+    except ValueError:
+        return v
+
+
 rows = defaultdict(dict)
 for name in sorted(os.listdir(runs)):
     m = re.fullmatch(r"(.+)-s(\d+)", name)
@@ -41,7 +51,7 @@ for name in sorted(os.listdir(runs)):
         continue
     with open(path) as f:
         r = list(csv.DictReader(f))[0]
-    rows[m.group(1)][int(m.group(2))] = {k: float(v) if k not in ("noise_kind",) else v for k, v in r.items()}
+    rows[m.group(1)][int(m.group(2))] = {k: number_or_text(v) for k, v in r.items()}
 
 
 def mean(xs):
