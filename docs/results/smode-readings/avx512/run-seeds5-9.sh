@@ -1,0 +1,22 @@
+#!/bin/bash
+# Session 32: seeds 5-9 of the targets' comparison (smoothing grid's mlp and smode arms, Gaussian 0.2) on the AVX-512 path.
+cd /work/exp/veh-ofilter
+B=/work/exp/bin/smode-d91e71a
+echo "grid10 start $(date -u +%T)" >> times.log
+$B --quiet --out out ablate --env vehicle-dlc --what smoothing --variants mlp,smode --levels 0.2 --seeds 10 --jobs 2 > grid10.log 2>&1
+echo "grid10 end $(date -u +%T) rc $?" >> times.log
+mkdir -p links10 slinks10
+for s in 5 6 7 8 9; do
+  for v in mlp smode; do
+    d=out/ablation-vehicle-dlc-smoothing/runs/$v-noise0.2-s$s
+    $B --quiet eval --run "$d" --episodes 20 > /dev/null 2>&1
+  done
+  d=out/ablation-vehicle-dlc-smoothing/runs/smode-noise0.2-s$s
+  $B --quiet eval --run "$d" --episodes 20 --stateless > /dev/null 2>&1
+  ln -sfn "$(readlink -f out/ablation-vehicle-dlc-smoothing/runs/mlp-noise0.2-s$s)" links10/mlp-noise0.2-s$s
+  ln -sfn "$(readlink -f $d)" slinks10/smode-noise0.2-s$s
+done
+echo "diag10 end $(date -u +%T)" >> times.log
+bash /work/main/docs/results/smode-readings/closed/closed.sh $B links10 closed10-0.2.csv traces10 0.2 gaussian 2> closed10.err
+bash /work/main/docs/results/smode-readings/closed/closed.sh $B slinks10 closed10-smode-0.2.csv traces10 0.2 gaussian 2> closed10-smode.err
+echo "closed10 end $(date -u +%T)" >> times.log
