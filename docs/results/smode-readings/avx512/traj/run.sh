@@ -1,0 +1,11 @@
+#!/bin/bash
+# Session 32: seeds 6, 9 (oscillating) and 7 (smooth) of the default SmODE at Gaussian 0.2 retrained with an evaluation every 10k steps (training is unchanged by the evaluation interval: the final result must equal the grid's).
+cd /work/exp/traj32
+B=/work/exp/bin/smode-d91e71a
+echo "start $(date -u +%T)" > times.txt
+for s in 6 9 7; do
+  $B --quiet --out . train --scenario /work/exp/veh-ofilter/out/ablation-vehicle-dlc-smoothing/runs/smode-noise0.2-s$s/config.yaml --set eval.interval=10000 --name smode-s$s > train-s$s.log 2>&1 &
+  while [ $(jobs -r | wc -l) -ge 2 ]; do sleep 5; done
+done
+wait
+echo "end $(date -u +%T)" >> times.txt
