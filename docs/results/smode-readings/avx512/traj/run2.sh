@@ -1,0 +1,15 @@
+#!/bin/bash
+# Session 32: every other seed of the targets' comparison (mlp and smode, seeds 0-9) retrained with an evaluation every 10k steps.
+cd /work/exp/traj32
+R=/work/exp/veh-ofilter/out/ablation-vehicle-dlc-smoothing/runs
+B=/work/exp/bin/smode-d91e71a
+echo "all start $(date -u +%T)" >> times.txt
+for s in 0 1 2 3 4 5 6 7 8 9; do
+  for v in mlp smode; do
+    [ -d $v-s$s ] && continue
+    $B --quiet --out . train --scenario $R/$v-noise0.2-s$s/config.yaml --set eval.interval=10000 --name $v-s$s > train-$v-s$s.log 2>&1 &
+    while [ $(jobs -r | wc -l) -ge 2 ]; do sleep 3; done
+  done
+done
+wait
+echo "all end $(date -u +%T)" >> times.txt
