@@ -1,13 +1,14 @@
 """The targets' comparison read over the second half of training: per seed, the mean of the
 evaluations at 100k-200k steps (every 10k, 10 episodes each) of the MLP and the default SmODE
 retrained with eval.interval=10000 (run.sh, run2.sh), beside the 200k evaluation alone.
-    python3 table.py <dir with mlp-s<N> and smode-s<N> run directories>
+    python3 table.py <dir with mlp-s<N> and smode-s<N> run directories> [seeds, default 10]
 """
 import csv
 import os
 import sys
 
 root = sys.argv[1]
+seeds = int(sys.argv[2]) if len(sys.argv) > 2 else 10
 
 
 def rows(name):
@@ -22,7 +23,7 @@ def mean(xs):
 print("| seed | MLP TAR / fluct, 100k–200k | SmODE TAR / fluct, 100k–200k | ratio of the means | at 200k only | SmODE evals below its MLP's |")
 print("|---|---|---|---|---|---|")
 tot = {"mt": [], "mf": [], "st": [], "sf": [], "m200": [], "s200": []}
-for seed in range(10):
+for seed in range(seeds):
     m, s = rows(f"mlp-s{seed}"), rows(f"smode-s{seed}")
     mf = [float(r["eval_fluctuation"]) for r in m]
     sf = [float(r["eval_fluctuation"]) for r in s]
