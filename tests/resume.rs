@@ -776,6 +776,8 @@ fn checkpoints_and_eval_csv_record_the_kernel_families() {
         cwd,
     );
     ok(&o, "eval");
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("(last checkpoint, step 600)"), "{out}");
     let eval_dir = std::fs::read_dir(cwd.join("runs/r/eval"))
         .unwrap()
         .next()

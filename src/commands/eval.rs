@@ -65,8 +65,28 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
     }
     let (ev, filter) = evaluate_run(&run, a, noise.clone(), seed, &filters)?;
     write_results(&run, &out_dir, &noise, &ev, filter.as_ref(), &filters)?;
+    summary(&run, a, &dir, &noise, &ev, filter.as_ref(), &out_dir);
+    Ok(())
+}
+
+/// The two summary lines on stdout.
+fn summary(
+    run: &TrainedRun,
+    a: &EvalArgs,
+    dir: &Path,
+    noise: &NoiseSpec,
+    ev: &Evaluation,
+    filter: Option<&FilterReport>,
+    out_dir: &Path,
+) {
+    // Which checkpoint: during a live training `last` moves on between evaluations.
+    let at = run
+        .header
+        .get("step")
+        .map(|s| format!(" ({} checkpoint, step {s})", a.checkpoint))
+        .unwrap_or_default();
     println!(
-        "eval {}  noise {} {}  episodes {}  TAR {:.3} ± {:.3}  fluctuation {:.5} ± {:.5}  -> {}",
+        "eval {}{at}  noise {} {}  episodes {}  TAR {:.3} ± {:.3}  fluctuation {:.5} ± {:.5}  -> {}",
         dir.display(),
         noise.kind,
         noise.level,
@@ -77,7 +97,7 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
         ev.fluct_std,
         out_dir.display()
     );
-    if let Some(f) = &filter {
+    if let Some(f) = filter {
         println!(
             "filter: stateless TAR {:.3}  fluctuation {:.5} (carried/stateless {:.3})  retention per step: {}",
             f.stateless.tar,
@@ -86,7 +106,6 @@ pub fn run(cli: &Cli, a: &EvalArgs) -> Result<()> {
             smode::nets::retention::describe(&f.layers)
         );
     }
-    Ok(())
 }
 
 /// The evaluation episodes; recurrent actors evaluated with their state carried also get the
