@@ -106,6 +106,7 @@ fn kill_and_resume(args: &[&str], max_delay_ms: u64) {
 
     let mut part = with_name(args, "part");
     part.push("--save-buffer");
+    let started = Instant::now();
     let mut child = spawn(&part, cwd);
     let run: PathBuf = cwd.join("runs/part");
     wait_for(
@@ -113,7 +114,11 @@ fn kill_and_resume(args: &[&str], max_delay_ms: u64) {
         &mut child,
         Duration::from_secs(120),
     );
-    std::thread::sleep(random_delay(max_delay_ms));
+    // The first checkpoint comes a tenth or less into these runs: three times the time it took
+    // keeps the kill inside the run however fast the machine is (a fast one finished a run
+    // within a fixed 1.5 s).
+    let to_first = started.elapsed().as_millis() as u64;
+    std::thread::sleep(random_delay(max_delay_ms.min(3 * to_first).max(1)));
     assert!(
         child.try_wait().unwrap().is_none(),
         "the run finished before it could be killed; make it longer"
