@@ -68,6 +68,8 @@ fn reduced_lqr_grid_end_to_end_and_resume() {
             .count(),
         12
     );
+    // Every cell was trained here, on this machine's one kernel family: no mixed-family note.
+    assert!(!summary.contains("Matrix kernels"), "{summary}");
 
     let png = std::fs::read(dir.join("ablation.png")).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "not a PNG");

@@ -14,7 +14,8 @@ pub mod slurm;
 
 pub use grid::{AblationConfig, Applies, Arm, Grid, GridRequest, Job, What, plan};
 pub use report::{
-    Cell, figure, missing_md, report_md, results_csv, summarise, summary_md, write_outputs,
+    Cell, figure, kernels_md, missing_md, report_md, results_csv, summarise, summary_md,
+    write_outputs,
 };
-pub use run::{MPC, RunResult, mpc_baseline, run_all, run_job, run_seconds};
+pub use run::{MPC, RunResult, mpc_baseline, run_all, run_job, run_seconds, trained_kernels};
 pub use slurm::Launcher;

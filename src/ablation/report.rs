@@ -339,6 +339,37 @@ pub fn write_outputs(
     Ok(summary)
 }
 
+/// `summary.md`'s note when a grid's finished runs were not all trained on one family of matrix
+/// kernels (`histories`: each run's [`super::run::trained_kernels`]). Families sum in different
+/// orders, so the same seed trains another policy on another family (docs/reliability.md): on a
+/// cluster of mixed nodes, or a grid resumed on another machine, the seeds of one cell are draws
+/// of different paths. Empty when every run names the same single family.
+pub fn kernels_md(histories: &[String]) -> String {
+    let mut counts: Vec<(&str, usize)> = Vec::new();
+    for h in histories {
+        match counts.iter_mut().find(|(k, _)| *k == h.as_str()) {
+            Some((_, n)) => *n += 1,
+            None => counts.push((h.as_str(), 1)),
+        }
+    }
+    let one_family = counts.len() == 1 && !counts[0].0.contains(';') && counts[0].0 != "unrecorded";
+    if counts.is_empty() || one_family {
+        return String::new();
+    }
+    counts.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(b.0)));
+    let list: Vec<String> = counts
+        .iter()
+        .map(|(k, n)| {
+            let runs = if *n == 1 { "run" } else { "runs" };
+            format!("{} ({n} {runs})", k.replace(';', " then "))
+        })
+        .collect();
+    format!(
+        "\n**Matrix kernels:** these runs were not all trained on one kernel family: {}. Families sum in different orders, so a run reproduces bit for bit only on the family that trained it, and a seed trained on another family is another draw (docs/reliability.md).\n",
+        list.join(", ")
+    )
+}
+
 /// The cells a partial grid is missing, for `summary.md` and the terminal: each one's run
 /// directory and, for a Slurm grid, the log of its latest attempt.
 pub fn missing_md(missing: &[(usize, &Path, Option<std::path::PathBuf>)], total: usize) -> String {
@@ -369,6 +400,27 @@ mod tests {
             fluctuation: (fluctuation, 0.01),
             n: 5,
         }
+    }
+
+    /// The note lists each family with its count, most common first, and is silent when one
+    /// family trained every run.
+    #[test]
+    fn the_kernels_note_names_each_family_only_when_runs_differ() {
+        let h = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        assert_eq!(kernels_md(&h(&["AVX-512", "AVX-512"])), "");
+        assert_eq!(kernels_md(&[]), "");
+        let mixed = kernels_md(&h(&["AVX2+FMA", "AVX-512", "AVX2+FMA"]));
+        assert!(
+            mixed.contains("AVX2+FMA (2 runs), AVX-512 (1 run)"),
+            "{mixed}"
+        );
+        // One run continued on another family is enough, as is one that recorded none.
+        let resumed = kernels_md(&h(&["AVX-512", "AVX2+FMA;AVX-512"]));
+        assert!(
+            resumed.contains("AVX2+FMA then AVX-512 (1 run)"),
+            "{resumed}"
+        );
+        assert!(kernels_md(&h(&["unrecorded"])).contains("unrecorded (1 run)"));
     }
 
     /// Each level has its own front: a variant dominated at one level can be on the front at

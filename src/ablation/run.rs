@@ -40,6 +40,20 @@ fn result_fields(job: &Job) -> Option<HashMap<String, String>> {
     )
 }
 
+/// The matrix-kernel families that trained `job`'s run, as its last checkpoint records them
+/// (`checkpoint::KERNELS_KEY`, e.g. `AVX2+FMA;AVX-512` for a run continued on another machine):
+/// "unrecorded" for a checkpoint of an smode that did not record them, `None` without a sound
+/// checkpoint.
+pub fn trained_kernels(job: &Job) -> Option<String> {
+    let last = job.dir.join(CHECKPOINT_DIR).join("last.safetensors");
+    let meta = crate::checkpoint::verify(&last).ok()?;
+    Some(
+        meta.get(crate::checkpoint::KERNELS_KEY)
+            .cloned()
+            .unwrap_or_else(|| "unrecorded".to_string()),
+    )
+}
+
 /// The finished run's result, if it has one evaluated over the job's episode count (a result
 /// of another count is evaluated again: it is not this grid's). A result from before the
 /// `episodes` column has the count of the grid.yaml beside it, and where that is gone too, it

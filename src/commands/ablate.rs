@@ -98,7 +98,9 @@ fn run_local(cli: &Cli, grid: &Grid, jobs_n: usize) -> Result<()> {
             return Err(e.into());
         }
     };
-    let summary = ablation::write_outputs(out, &results, cfg, mpc.as_ref(), &grid.budget_note())?;
+    let kernels: Vec<String> = jobs.iter().filter_map(ablation::trained_kernels).collect();
+    let note = grid.budget_note() + &ablation::kernels_md(&kernels);
+    let summary = ablation::write_outputs(out, &results, cfg, mpc.as_ref(), &note)?;
     let wall = start.elapsed().as_secs_f64();
     progress.lock().expect("lock").finish("");
     print!("{summary}");
@@ -251,7 +253,11 @@ fn collect(grid: &Grid) -> Result<()> {
         .filter(|&i| ablation::run::read_result(&grid.jobs[i]).is_none())
         .map(|i| (i, grid.jobs[i].dir.as_path(), slurm::log_of(&grid.out, i)))
         .collect();
-    let mut note = grid.budget_note();
+    let kernels: Vec<String> = (grid.jobs.iter())
+        .filter(|j| ablation::run::read_result(j).is_some())
+        .filter_map(ablation::trained_kernels)
+        .collect();
+    let mut note = grid.budget_note() + &ablation::kernels_md(&kernels);
     if !missing.is_empty() {
         note.push_str(&ablation::missing_md(&missing, grid.jobs.len()));
     }
