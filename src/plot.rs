@@ -23,7 +23,11 @@ pub struct Panel {
     pub series: Vec<Series>,
 }
 
-const COLOURS: [RGBColor; 8] = [
+/// Twenty colours, matplotlib's ten (`tab10`) then ten more, so that up to twenty lines or
+/// frontier methods each get their own: ten runs' training curves with their stateless lines, or
+/// the smoothing grid's thirteen arms, two deployment rows and MPC, and four arms of other grids
+/// beside them (docs/results/smoothing.md's weight front).
+const PALETTE: [RGBColor; 20] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -32,20 +36,6 @@ const COLOURS: [RGBColor; 8] = [
     RGBColor(140, 86, 75),
     RGBColor(227, 119, 194),
     RGBColor(127, 127, 127),
-];
-
-/// The line colours plus twelve more, so each of a frontier's methods gets its own: the smoothing
-/// grid's thirteen arms, two deployment rows and MPC, and four arms of other grids beside them
-/// (docs/results/smoothing.md's weight front).
-const SCATTER_COLOURS: [RGBColor; 20] = [
-    COLOURS[0],
-    COLOURS[1],
-    COLOURS[2],
-    COLOURS[3],
-    COLOURS[4],
-    COLOURS[5],
-    COLOURS[6],
-    COLOURS[7],
     RGBColor(188, 189, 34),
     RGBColor(23, 190, 207),
     RGBColor(0, 0, 128),
@@ -197,7 +187,7 @@ pub fn save_png(path: &std::path::Path, panels: &[Panel], panel_w: u32, h: u32) 
                 .draw()
                 .map_err(|e| perr(e.to_string()))?;
             for (i, s) in panel.series.iter().enumerate() {
-                let c = COLOURS[i % COLOURS.len()];
+                let c = PALETTE[i % PALETTE.len()];
                 if let Some(band) = &s.band {
                     let mut poly: Vec<(f64, f64)> =
                         s.x.iter().zip(band).map(|(x, (_, u))| (*x, *u)).collect();
@@ -278,7 +268,7 @@ pub fn save_scatter_png(
     }
     let colour = |l: &str| {
         let i = labels.iter().position(|x| *x == l).unwrap_or(0);
-        SCATTER_COLOURS[i % SCATTER_COLOURS.len()]
+        PALETTE[i % PALETTE.len()]
     };
     let mut buf = vec![0u8; (w * ht * 3) as usize];
     let perr = |e: String| Error::config(format!("cannot draw {}: {e}", path.display()));
@@ -421,7 +411,17 @@ fn encode_png(buf: &[u8], w: u32, h: u32) -> std::result::Result<Vec<u8>, png::E
 
 #[cfg(test)]
 mod tests {
-    use super::{pareto_front, tick_label};
+    use super::{PALETTE, pareto_front, tick_label};
+
+    /// Every line of a figure of up to twenty gets a colour no other line has.
+    #[test]
+    fn the_palette_has_twenty_distinct_colours() {
+        for (i, a) in PALETTE.iter().enumerate() {
+            for b in &PALETTE[i + 1..] {
+                assert_ne!((a.0, a.1, a.2), (b.0, b.1, b.2));
+            }
+        }
+    }
 
     #[test]
     fn pareto_front_keeps_the_undominated_points() {
