@@ -7,14 +7,18 @@ evaluation every 20k steps (10 episodes each; run.sh). Prints, in markdown:
   2. per seed, `smode eval` at 1M (20 episodes, carried state) beside the same seed at 200k
      (avx512/traj/avx2-draw/, which the first 200k of these runs equal), with layer 1's tau,
      and `smode eval --noise 0` at 1M (20 episodes): the fluctuation that needs no noise.
+     A seed the committed dir lacks (seeds 5-7: the AVX2 draw has 0-4) shows at 200k its own
+     progress.csv row instead, 10 episodes, without tau, marked *.
     python3 table.py <dir with mlp-s<N> and smode-s<N> run directories> <committed runs dir> [seeds]
+  seeds: a count from 0 (default 5) or a range such as 5-7.
 """
 import csv
 import os
 import sys
 
 root, committed = sys.argv[1], sys.argv[2]
-seeds = range(int(sys.argv[3]) if len(sys.argv) > 3 else 5)
+spec = sys.argv[3] if len(sys.argv) > 3 else "5"
+seeds = range(int(spec.split("-")[0]), int(spec.split("-")[1]) + 1) if "-" in spec else range(int(spec))
 blocks = [(100000, 200000), (200000, 400000), (400000, 600000), (600000, 800000), (800000, 1000000)]
 
 
@@ -26,6 +30,20 @@ def progress(name):
 def eval_row(run_dir, level="0.2"):
     with open(os.path.join(run_dir, "eval", f"gaussian-{level}", "eval.csv")) as f:
         return next(csv.DictReader(f))
+
+
+def at_200k(v, s):
+    """(TAR, fluctuation, tau L1 or nan, marker) of run v-s<s> at 200k steps."""
+    d = os.path.join(committed, f"{v}-s{s}")
+    if os.path.isdir(d):
+        r = eval_row(d)
+        return float(r["tar_mean"]), float(r["fluctuation_mean"]), float(r.get("tau_steps_l1") or "nan"), ""
+    r = [x for x in progress(f"{v}-s{s}") if x["step"] == "200000"][0]
+    return float(r["eval_tar"]), float(r["eval_fluctuation"]), float("nan"), "*"
+
+
+def tau(x):
+    return "—" if x != x else f"{x:.2f}"
 
 
 def mean(xs):
@@ -55,17 +73,18 @@ print("| seed | MLP TAR / fluct, 200k → 1M | SmODE TAR / fluct, 200k → 1M | 
 print("|---|---|---|---|---|---|")
 acc = {k: [] for k in ["m2t", "m2f", "m1t", "m1f", "s2t", "s2f", "s1t", "s1f", "tau2", "tau1", "m0f", "s0f"]}
 for s in seeds:
-    m2, m1 = eval_row(os.path.join(committed, f"mlp-s{s}")), eval_row(os.path.join(root, f"mlp-s{s}"))
-    s2, s1 = eval_row(os.path.join(committed, f"smode-s{s}")), eval_row(os.path.join(root, f"smode-s{s}"))
-    v = dict(m2t=m2["tar_mean"], m2f=m2["fluctuation_mean"], m1t=m1["tar_mean"], m1f=m1["fluctuation_mean"],
-             s2t=s2["tar_mean"], s2f=s2["fluctuation_mean"], s1t=s1["tar_mean"], s1f=s1["fluctuation_mean"],
-             tau2=s2["tau_steps_l1"], tau1=s1["tau_steps_l1"],
+    m1, s1 = eval_row(os.path.join(root, f"mlp-s{s}")), eval_row(os.path.join(root, f"smode-s{s}"))
+    m2t, m2f, _, mark = at_200k("mlp", s)
+    s2t, s2f, tau2, _ = at_200k("smode", s)
+    v = dict(m2t=m2t, m2f=m2f, m1t=m1["tar_mean"], m1f=m1["fluctuation_mean"],
+             s2t=s2t, s2f=s2f, s1t=s1["tar_mean"], s1f=s1["fluctuation_mean"],
+             tau2=tau2, tau1=s1["tau_steps_l1"],
              m0f=eval_row(os.path.join(root, f"mlp-s{s}"), "0")["fluctuation_mean"],
              s0f=eval_row(os.path.join(root, f"smode-s{s}"), "0")["fluctuation_mean"])
     v = {k: float(x) for k, x in v.items()}
     for k in acc:
         acc[k].append(v[k])
-    print(f"| {s} | {v['m2t']:.2f} / {v['m2f']:.3f} → {v['m1t']:.2f} / {v['m1f']:.3f} | {v['s2t']:.2f} / {v['s2f']:.3f} → {v['s1t']:.2f} / {v['s1f']:.3f} | {v['s2f'] / v['m2f']:.2f} → {v['s1f'] / v['m1f']:.2f} | {v['tau2']:.2f} → {v['tau1']:.2f} | {v['m0f']:.3f} / {v['s0f']:.3f} |")
+    print(f"| {s}{mark} | {v['m2t']:.2f} / {v['m2f']:.3f} → {v['m1t']:.2f} / {v['m1f']:.3f} | {v['s2t']:.2f} / {v['s2f']:.3f} → {v['s1t']:.2f} / {v['s1f']:.3f} | {v['s2f'] / v['m2f']:.2f} → {v['s1f'] / v['m1f']:.2f} | {tau(v['tau2'])} → {tau(v['tau1'])} | {v['m0f']:.3f} / {v['s0f']:.3f} |")
 a = {k: mean(x) for k, x in acc.items()}
-print(f"| mean | {a['m2t']:.2f} / {a['m2f']:.3f} → {a['m1t']:.2f} / {a['m1f']:.3f} | {a['s2t']:.2f} / {a['s2f']:.3f} → {a['s1t']:.2f} / {a['s1f']:.3f} | {a['s2f'] / a['m2f']:.2f} → {a['s1f'] / a['m1f']:.2f} | {a['tau2']:.2f} → {a['tau1']:.2f} | {a['m0f']:.3f} / {a['s0f']:.3f} |")
+print(f"| mean | {a['m2t']:.2f} / {a['m2f']:.3f} → {a['m1t']:.2f} / {a['m1f']:.3f} | {a['s2t']:.2f} / {a['s2f']:.3f} → {a['s1t']:.2f} / {a['s1f']:.3f} | {a['s2f'] / a['m2f']:.2f} → {a['s1f'] / a['m1f']:.2f} | {tau(a['tau2'])} → {tau(a['tau1'])} | {a['m0f']:.3f} / {a['s0f']:.3f} |")
 print(f"\nTAR gap (SmODE − MLP): {a['s2t'] - a['m2t']:+.2f} at 200k, {a['s1t'] - a['m1t']:+.2f} at 1M; worst SmODE seed at 1M {min(acc['s1t']):.2f}")
