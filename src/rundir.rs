@@ -24,10 +24,18 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         .map(|n| n.to_string_lossy().to_string())
         .unwrap_or_default();
     // pid + counter: ablation workers write from several threads of one process, and a stale
-    // temp file of a crashed process with the same pid is simply overwritten.
+    // temp file of a crashed process with the same pid is simply overwritten. The host keeps
+    // the processes of two machines apart on a shared filesystem (a cluster's run directories).
     static SEQ: AtomicU64 = AtomicU64::new(0);
     let seq = SEQ.fetch_add(1, Ordering::Relaxed);
-    let tmp = dir.join(format!(".{name}.tmp{}-{seq}", std::process::id()));
+    let pid = std::process::id();
+    let tmp = match host() {
+        Some(h) => dir.join(format!(".{name}.tmp{pid}-{seq}@{h}")),
+        None => dir.join(format!(".{name}.tmp{pid}-{seq}")),
+    };
+    // Before writing, so that a disk filled by them has the room back. Best effort: a temp file
+    // that cannot be removed costs only its space.
+    remove_stale_temps(dir, &name);
     let werr = |source| Error::Write {
         path: path.to_path_buf(),
         source,
@@ -44,6 +52,85 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         let _ = fs::remove_file(&tmp);
     }
     res.map_err(werr)
+}
+
+/// This machine's name as temp files carry it: the kernel's hostname, with anything but ASCII
+/// letters, digits, '.' and '-' replaced by '_'. None where it cannot be read (no /proc): temp
+/// files then carry no host and are never taken for stale.
+fn host() -> Option<&'static str> {
+    static HOST: std::sync::OnceLock<Option<String>> = std::sync::OnceLock::new();
+    HOST.get_or_init(|| {
+        let raw = fs::read_to_string("/proc/sys/kernel/hostname").ok()?;
+        let h: String = raw
+            .trim()
+            .chars()
+            .map(
+                |c| match c.is_ascii_alphanumeric() || c == '.' || c == '-' {
+                    true => c,
+                    false => '_',
+                },
+            )
+            .collect();
+        (!h.is_empty()).then_some(h)
+    })
+    .as_deref()
+}
+
+/// Whether a process of this machine is alive: its /proc entry exists (a reused pid reads as
+/// alive, which only keeps a stale file longer).
+fn alive(pid: u32) -> bool {
+    Path::new("/proc").join(pid.to_string()).exists()
+}
+
+/// Whether `file` is a temp file that [`write_atomic`] left for `target` in a process of `host`
+/// other than `own` that has ended (`alive` says): it died between writing and renaming, and
+/// nothing will ever rename it.
+fn is_stale_temp(
+    file: &str,
+    target: &str,
+    host: &str,
+    own: u32,
+    alive: impl Fn(u32) -> bool,
+) -> bool {
+    let Some(rest) = file
+        .strip_prefix('.')
+        .and_then(|f| f.strip_prefix(target))
+        .and_then(|f| f.strip_prefix(".tmp"))
+    else {
+        return false;
+    };
+    let Some((pid_seq, h)) = rest.split_once('@') else {
+        return false;
+    };
+    let Some((pid, seq)) = pid_seq.split_once('-') else {
+        return false;
+    };
+    let digits = |t: &str| !t.is_empty() && t.bytes().all(|b| b.is_ascii_digit());
+    match pid.parse::<u32>() {
+        Ok(p) => h == host && digits(seq) && p != own && !alive(p),
+        Err(_) => false,
+    }
+}
+
+/// Remove the temp files of `target` in `dir` whose writer, a process of this machine, has ended
+/// (it was killed between writing and renaming, by a second Ctrl-C, say). Nothing is removed
+/// where this machine has no readable name or no /proc to ask; errors are ignored.
+fn remove_stale_temps(dir: &Path, target: &str) {
+    let Some(h) = host() else { return };
+    if !Path::new("/proc/self").exists() {
+        return;
+    }
+    let Ok(entries) = fs::read_dir(dir) else {
+        return;
+    };
+    let own = std::process::id();
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let Some(name) = name.to_str() else { continue };
+        if is_stale_temp(name, target, h, own, alive) {
+            let _ = fs::remove_file(e.path());
+        }
+    }
 }
 
 /// fsync a directory so that entries just created or renamed in it survive a crash. Filesystems
@@ -206,5 +293,77 @@ impl DirLock {
             ))),
             Err(fs::TryLockError::Error(_)) => Ok(DirLock { _dir: None }),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_temp_file_is_stale_only_when_its_writer_on_this_host_has_ended() {
+        let dead = |_: u32| false;
+        let live = |_: u32| true;
+        let stale = |f: &str| is_stale_temp(f, "progress.csv", "node1", 42, dead);
+        assert!(stale(".progress.csv.tmp7-0@node1"));
+        assert!(stale(".progress.csv.tmp123456-17@node1"));
+        // Another file's temp, another host's, this process's own, a name without a host.
+        assert!(!stale(".config.yaml.tmp7-0@node1"));
+        assert!(!stale(".progress.csv.tmp7-0@node2"));
+        assert!(!stale(".progress.csv.tmp42-3@node1"));
+        assert!(!stale(".progress.csv.tmp7-0"));
+        // Not a temp name at all.
+        assert!(!stale("progress.csv"));
+        assert!(!stale(".progress.csv.tmpx-0@node1"));
+        assert!(!stale(".progress.csv.tmp7-@node1"));
+        assert!(!stale(".progress.csv.tmp7-0x@node1"));
+        // A target whose name is a prefix of another's keeps to its own.
+        assert!(!is_stale_temp(
+            ".best.csv.tmp7-0@node1",
+            "best",
+            "node1",
+            42,
+            dead
+        ));
+        // A writer still running keeps its file.
+        assert!(!is_stale_temp(
+            ".progress.csv.tmp7-0@node1",
+            "progress.csv",
+            "node1",
+            42,
+            live
+        ));
+    }
+
+    #[test]
+    fn writing_a_file_removes_the_temp_files_a_dead_writer_left_for_it() {
+        let (Some(h), true) = (host(), Path::new("/proc/self").exists()) else {
+            return; // no hostname or /proc: nothing is ever removed (the unit test above holds)
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("progress.csv");
+        // 4294967295 is above any pid_max, so no process has it.
+        let dead = dir
+            .path()
+            .join(format!(".progress.csv.tmp4294967295-0@{h}"));
+        let other_host = dir.path().join(".progress.csv.tmp4294967295-0@elsewhere");
+        let other_file = dir.path().join(format!(".config.yaml.tmp4294967295-0@{h}"));
+        for f in [&dead, &other_host, &other_file] {
+            fs::write(f, b"half").unwrap();
+        }
+        write_atomic(&target, b"step\n").unwrap();
+        assert_eq!(fs::read(&target).unwrap(), b"step\n");
+        assert!(!dead.exists(), "the dead writer's temp file is removed");
+        assert!(other_host.exists() && other_file.exists());
+        let left: Vec<_> = fs::read_dir(dir.path())
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().to_string())
+            .filter(|n| n.contains(".tmp") && n.starts_with(".progress.csv"))
+            .collect();
+        assert_eq!(
+            left,
+            vec![".progress.csv.tmp4294967295-0@elsewhere".to_string()]
+        );
     }
 }
