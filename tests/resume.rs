@@ -360,6 +360,33 @@ fn sigint_writes_a_checkpoint_and_says_how_to_resume() {
     let run = cwd.join("runs/r");
     let ckpt = run.join("checkpoints/last.safetensors");
 
+    // What a second signal can leave: temp files cut off before their rename, here by a writer
+    // that no longer runs (4294967295 is above any pid_max). The resumed run's writes of those
+    // files remove them (docs/reliability.md).
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .map(|h| {
+            h.trim()
+                .chars()
+                .map(
+                    |c| match c.is_ascii_alphanumeric() || c == '.' || c == '-' {
+                        true => c,
+                        false => '_',
+                    },
+                )
+                .collect::<String>()
+        });
+    let cut_off: Vec<_> = match &host {
+        Some(h) => vec![
+            run.join(format!(".config.yaml.tmp4294967295-3@{h}")),
+            run.join(format!("checkpoints/.last.safetensors.tmp4294967295-4@{h}")),
+        ],
+        None => vec![],
+    };
+    for f in &cut_off {
+        std::fs::write(f, b"torn").unwrap();
+    }
+
     // It continues (a short budget so the test stays quick): only --steps may change.
     let target = (step + 300).to_string();
     let o = smode(
@@ -370,6 +397,9 @@ fn sigint_writes_a_checkpoint_and_says_how_to_resume() {
     );
     ok(&o, "resume after SIGINT");
     assert_eq!(step_of(&ckpt).to_string(), target);
+    for f in &cut_off {
+        assert!(!f.exists(), "{} is left after the resume", f.display());
+    }
     let config = std::fs::read_to_string(run.join("config.yaml")).unwrap();
     assert!(config.contains(&format!("steps: {target}")), "{config}");
 }
