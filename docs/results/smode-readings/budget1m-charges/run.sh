@@ -1,0 +1,29 @@
+#!/bin/bash
+# Session 35: both loop charges at λ_L = λ_M = 10 (the smoothing grid's plain `mlp` and `smode`
+# arms given both weights, the committed configs of loop-motion-sweep/lambda10) on vehicle-dlc at
+# Gaussian 0.2, retrained for 1M steps instead of the scenario's 200k (same configs, same seeds),
+# evaluated every 20k steps, then `smode eval` (20 episodes, carried state) from the last
+# checkpoint and again without noise. Two runs at a time; a run with a `done` marker is skipped,
+# an unfinished one redone.
+cd /work/exp/charges35
+B=/work/exp/bin/smode
+C=/work/main/docs/results/smoothing/loop-motion-sweep/lambda10/runs
+echo "start $(date -u +%T)" >> times.txt
+for s in ${SEEDS:-0 1 2 3 4}; do
+  for v in smode mlp; do
+    d=$v-s$s
+    [ -f $d/done ] && continue
+    rm -rf $d
+    ( t0=$(date +%s)
+      $B --quiet --out . train --scenario $C/$v-noise0.2-s$s/config.yaml --steps 1000000 \
+         --set eval.interval=20000 --name $d > train-$d.log 2>&1 &&
+      t1=$(date +%s) &&
+      $B --quiet eval --run $d --episodes 20 > eval-$d.log 2>&1 &&
+      $B --quiet eval --run $d --episodes 20 --noise 0 > eval0-$d.log 2>&1 &&
+      echo "$d train $(( t1 - t0 )) s, ended $(date -u +%T)" >> times.txt && touch $d/done ) &
+    sleep 2
+    while [ $(jobs -r | wc -l) -ge 2 ]; do sleep 5; done
+  done
+done
+wait
+echo "end $(date -u +%T)" >> times.txt
