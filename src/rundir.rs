@@ -113,13 +113,17 @@ fn is_stale_temp(
 }
 
 /// Remove the temp files of `target` in `dir` whose writer, a process of this machine, has ended
-/// (it was killed between writing and renaming, by a second Ctrl-C, say). Nothing is removed
-/// where this machine has no readable name or no /proc to ask; errors are ignored.
+/// (it was killed between writing and renaming, by a second Ctrl-C, say). Only files of this
+/// user are taken: a /proc mounted with `hidepid` hides other users' processes, which would read
+/// as ended. Nothing is removed where this machine has no readable name or no /proc to ask;
+/// errors are ignored.
 fn remove_stale_temps(dir: &Path, target: &str) {
+    use std::os::unix::fs::MetadataExt;
     let Some(h) = host() else { return };
-    if !Path::new("/proc/self").exists() {
+    // /proc/self belongs to this process's user.
+    let Ok(me) = fs::metadata("/proc/self").map(|m| m.uid()) else {
         return;
-    }
+    };
     let Ok(entries) = fs::read_dir(dir) else {
         return;
     };
@@ -127,7 +131,8 @@ fn remove_stale_temps(dir: &Path, target: &str) {
     for e in entries.flatten() {
         let name = e.file_name();
         let Some(name) = name.to_str() else { continue };
-        if is_stale_temp(name, target, h, own, alive) {
+        let mine = || e.metadata().is_ok_and(|m| m.uid() == me);
+        if is_stale_temp(name, target, h, own, alive) && mine() {
             let _ = fs::remove_file(e.path());
         }
     }
