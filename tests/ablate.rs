@@ -159,23 +159,35 @@ fn reduced_lqr_grid_end_to_end_and_resume() {
 
     // A result written before result.csv had its `episodes` column, with its checkpoints
     // pruned (as the committed grids are), counts at grid.yaml's episode count: it is kept, not
-    // trained again; at another count, with nothing to evaluate, the grid says so.
+    // trained again, and that count is written into it before grid.yaml is written again; at
+    // another count, with nothing to evaluate, the grid says so.
     let old = "variant,noise,seed,tar,fluctuation,wall_s\nbaseline,0.6,1,-50.5,0.02,1.0\n";
+    let stamped =
+        "variant,noise,seed,tar,fluctuation,episodes,wall_s\nbaseline,0.6,1,-50.5,0.02,3,1.0\n";
     std::fs::write(&one, old).unwrap();
     std::fs::remove_dir_all(dir.join("runs/baseline-noise0.6-s1/checkpoints")).unwrap();
     let o = smode(&more, tmp.path());
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(std::fs::read_to_string(&one).unwrap(), old);
+    assert_eq!(std::fs::read_to_string(&one).unwrap(), stamped);
     let table = std::fs::read_to_string(dir.join("ablation.csv")).unwrap();
     assert!(table.contains("baseline,0.6,1,-50.5,0.02"), "{table}");
-    let o = smode(&args, tmp.path());
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(
-        err.contains("baseline-noise0.6-s1 has a result over another episode count"),
-        "{err}"
-    );
-    assert_eq!(std::fs::read_to_string(&one).unwrap(), old);
+    let refused = |o: std::process::Output| {
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(
+            err.contains("baseline-noise0.6-s1 has a result over another episode count"),
+            "{err}"
+        );
+    };
+    // The refused grid has written its own count into grid.yaml; the old result keeps its
+    // count all the same, so it stays refused there and accepted at its own count.
+    for _ in 0..2 {
+        refused(smode(&args, tmp.path()));
+        assert_eq!(std::fs::read_to_string(&one).unwrap(), stamped);
+    }
+    let o = smode(&more, tmp.path());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read_to_string(&one).unwrap(), stamped);
 }
 
 fn png_size(path: &Path) -> (u32, u32) {

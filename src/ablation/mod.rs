@@ -17,5 +17,8 @@ pub use report::{
     Cell, figure, kernels_md, missing_md, report_md, results_csv, summarise, summary_md,
     write_outputs,
 };
-pub use run::{MPC, RunResult, mpc_baseline, run_all, run_job, run_seconds, trained_kernels};
+pub use run::{
+    MPC, RunResult, mpc_baseline, record_earlier_counts, run_all, run_job, run_seconds,
+    trained_kernels,
+};
 pub use slurm::Launcher;

@@ -87,6 +87,53 @@ pub fn read_result(job: &Job) -> Option<RunResult> {
     })
 }
 
+/// Write the episode count into every `result.csv` from before the `episodes` column, taking
+/// it from the grid.yaml beside them (`earlier_episodes`). Called before grid.yaml is written
+/// again: a grid of another count that stops part way must not leave those results counting at
+/// its count. A run another process holds (a cell evaluating it again) is left to that process,
+/// which writes its own count; without a grid.yaml the count is unknown and nothing is written.
+pub fn record_earlier_counts(jobs: &[Job]) -> Result<()> {
+    for job in jobs {
+        let Some(n) = job.earlier_episodes else {
+            continue;
+        };
+        if result_fields(job).is_none_or(|f| f.contains_key("episodes")) {
+            continue;
+        }
+        let Ok(_claim) = DirLock::acquire(&job.dir, "training") else {
+            continue;
+        };
+        let path = job.dir.join(RESULT_FILE);
+        let Ok(text) = std::fs::read_to_string(&path) else {
+            continue;
+        };
+        if let Some(stamped) = with_episodes(&text, n) {
+            write_atomic(&path, stamped.as_bytes())?;
+        }
+    }
+    Ok(())
+}
+
+/// `text` (a header and one row) with an `episodes` column of `n`, placed before `wall_s` as
+/// smode writes it now; `None` when it has the column already or is not one header and one row.
+fn with_episodes(text: &str, n: usize) -> Option<String> {
+    let mut lines = text.lines();
+    let mut header: Vec<&str> = lines.next()?.split(',').collect();
+    let count = n.to_string();
+    let mut row: Vec<&str> = lines.next()?.split(',').collect();
+    let more = lines.any(|l| !l.is_empty());
+    if more || header.len() != row.len() || header.contains(&"episodes") {
+        return None;
+    }
+    let at = header
+        .iter()
+        .position(|c| *c == "wall_s")
+        .unwrap_or(header.len());
+    header.insert(at, "episodes");
+    row.insert(at, &count);
+    Some(format!("{}\n{}\n", header.join(","), row.join(",")))
+}
+
 /// The `wall_s` a run's `result.csv` recorded, if any (results written before smode recorded
 /// it have none).
 fn recorded_seconds(job: &Job) -> Option<f64> {
@@ -406,4 +453,36 @@ fn mpc_seed(
     );
     write_atomic(&dir.join(format!("s{seed}.csv")), text.as_bytes())?;
     Ok(r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::with_episodes;
+
+    #[test]
+    fn the_count_goes_before_wall_s_and_nothing_else_changes() {
+        let old = "variant,noise,seed,tar,fluctuation,wall_s\nmlp,0.2,3,-1.5,0.02,12.0\n";
+        assert_eq!(
+            with_episodes(old, 20).as_deref(),
+            Some(
+                "variant,noise,seed,tar,fluctuation,episodes,wall_s\nmlp,0.2,3,-1.5,0.02,20,12.0\n"
+            )
+        );
+        let oldest = "variant,noise,seed,tar,fluctuation\nmlp,0.2,3,-1.5,0.02";
+        assert_eq!(
+            with_episodes(oldest, 5).as_deref(),
+            Some("variant,noise,seed,tar,fluctuation,episodes\nmlp,0.2,3,-1.5,0.02,5\n")
+        );
+    }
+
+    #[test]
+    fn what_is_not_one_old_row_is_left_alone() {
+        let has =
+            "variant,noise,seed,tar,fluctuation,episodes,wall_s\nmlp,0.2,3,-1.5,0.02,20,1.0\n";
+        assert_eq!(with_episodes(has, 5), None);
+        assert_eq!(with_episodes("variant,noise\nmlp\n", 5), None);
+        assert_eq!(with_episodes("variant,noise\nmlp,0.2\nmlp,0.1\n", 5), None);
+        assert_eq!(with_episodes("variant,noise\n", 5), None);
+        assert_eq!(with_episodes("", 5), None);
+    }
 }

@@ -62,6 +62,22 @@ pub fn run(cli: &Cli, a: &AblateArgs) -> Result<()> {
     }
 }
 
+/// The grid's `grid.yaml`, after the results it counts for (those without their own count)
+/// have been given its count, which the new file may change.
+fn write_grid_file(grid: &Grid) -> Result<()> {
+    ablation::record_earlier_counts(&grid.jobs).with_context(|| {
+        format!(
+            "cannot record the episode count of {}'s earlier results",
+            grid.out.display()
+        )
+    })?;
+    write_atomic(
+        &grid.out.join("grid.yaml"),
+        serde_yaml_ng::to_string(&grid.cfg)?.as_bytes(),
+    )?;
+    Ok(())
+}
+
 /// The grid on this machine, `jobs_n` runs at a time.
 fn run_local(cli: &Cli, grid: &Grid, jobs_n: usize) -> Result<()> {
     let (cfg, what, jobs, out) = (&grid.cfg, grid.what, &grid.jobs, &grid.out);
@@ -70,10 +86,7 @@ fn run_local(cli: &Cli, grid: &Grid, jobs_n: usize) -> Result<()> {
         .with_context(|| format!("cannot create {}; pass a writable --out", out.display()))?;
     // A second grid process on this directory would retrain (and remove) the first one's runs.
     let _claim = smode::rundir::DirLock::acquire(out, "the grid")?;
-    write_atomic(
-        &out.join("grid.yaml"),
-        serde_yaml_ng::to_string(&cfg)?.as_bytes(),
-    )?;
+    write_grid_file(grid)?;
 
     let start = Instant::now();
     let mpc = mpc_baseline(cli, grid, jobs_n)?;
@@ -216,10 +229,7 @@ fn submit(a: &AblateArgs, grid: &Grid) -> Result<()> {
     // Not while a local run of the grid holds it (both would train its runs); running cells
     // share it, so missing cells can be submitted beside them.
     drop(smode::rundir::DirLock::share(&grid.out, "the grid")?);
-    write_atomic(
-        &grid.out.join("grid.yaml"),
-        serde_yaml_ng::to_string(&grid.cfg)?.as_bytes(),
-    )?;
+    write_grid_file(grid)?;
     slurm::Plan::of(grid).write(&grid.out)?;
     let how = slurm::Submit {
         max_parallel,
