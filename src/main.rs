@@ -129,14 +129,13 @@ fn clap_exit(e: clap::Error) -> ExitCode {
         msg = format!("{} {}", msg, items.join(", "));
     }
     // `--steps -5` reaches clap as a flag named -5; say what was probably meant.
-    if e.kind() == ErrorKind::UnknownArgument {
-        if let Some(ContextValue::String(arg)) = e.get(ContextKind::InvalidArg) {
-            if arg.parse::<f64>().is_ok() {
-                tips.push(
-                    "a negative value must be written --flag=VALUE; counts and seeds cannot be negative",
-                );
-            }
-        }
+    if e.kind() == ErrorKind::UnknownArgument
+        && let Some(ContextValue::String(arg)) = e.get(ContextKind::InvalidArg)
+        && arg.parse::<f64>().is_ok()
+    {
+        tips.push(
+            "a negative value must be written --flag=VALUE; counts and seeds cannot be negative",
+        );
     }
     // clap's tip ("to pass '-5' as a value, use '-- -5'") is often the fix; keep it on the line.
     if !tips.is_empty() {

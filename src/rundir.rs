@@ -244,10 +244,10 @@ pub fn newest_run(out: &Path) -> Result<PathBuf> {
         if !p.join(CHECKPOINT_DIR).join("last.safetensors").is_file() {
             continue;
         }
-        if let Ok(t) = fs::metadata(&cfg).and_then(|m| m.modified()) {
-            if best.as_ref().is_none_or(|(bt, bp)| (t, &p) > (*bt, bp)) {
-                best = Some((t, p));
-            }
+        if let Ok(t) = fs::metadata(&cfg).and_then(|m| m.modified())
+            && best.as_ref().is_none_or(|(bt, bp)| (t, &p) > (*bt, bp))
+        {
+            best = Some((t, p));
         }
     }
     best.map(|(_, p)| p).ok_or_else(|| {

@@ -359,7 +359,7 @@ impl Infadp {
     }
 
     pub fn update(&mut self, batch: &Batch) -> Result<InfadpMetrics> {
-        let pev = self.iteration % 2 == 0;
+        let pev = self.iteration.is_multiple_of(2);
         self.iteration += 1;
         if pev {
             let g = self

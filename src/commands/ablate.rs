@@ -56,8 +56,8 @@ pub fn run(cli: &Cli, a: &AblateArgs) -> Result<()> {
         return run_cell(cli, &grid, i);
     }
     match a.launcher {
-        Some(Launcher::Slurm) => return submit(a, &grid),
-        None if slurm::was_submitted(&grid.out) => return collect(&grid),
+        Some(Launcher::Slurm) => submit(a, &grid),
+        None if slurm::was_submitted(&grid.out) => collect(&grid),
         Some(Launcher::Local) | None => run_local(cli, &grid, jobs_n),
     }
 }
@@ -82,7 +82,7 @@ fn write_grid_file(grid: &Grid) -> Result<()> {
 fn run_local(cli: &Cli, grid: &Grid, jobs_n: usize) -> Result<()> {
     let (cfg, what, jobs, out) = (&grid.cfg, grid.what, &grid.jobs, &grid.out);
     let env = cfg.env;
-    std::fs::create_dir_all(&out)
+    std::fs::create_dir_all(out)
         .with_context(|| format!("cannot create {}; pass a writable --out", out.display()))?;
     // A second grid process on this directory would retrain (and remove) the first one's runs.
     let _claim = smode::rundir::DirLock::acquire(out, "the grid")?;
@@ -104,7 +104,7 @@ fn run_local(cli: &Cli, grid: &Grid, jobs_n: usize) -> Result<()> {
             .expect("lock")
             .set(done as u64, None, &format!("{done}/{total} runs"));
     };
-    let results = match ablation::run_all(&jobs, jobs_n, Some(stop), &out, &tick) {
+    let results = match ablation::run_all(jobs, jobs_n, Some(stop), out, &tick) {
         Ok(r) => r,
         Err(e) => {
             progress.lock().expect("lock").finish("");
@@ -119,7 +119,7 @@ fn run_local(cli: &Cli, grid: &Grid, jobs_n: usize) -> Result<()> {
     print!("{summary}");
     // Runs finished by earlier invocations of the same command are not in `wall`; their own
     // times are (when recorded).
-    let (run_s, timed) = ablation::run_seconds(&jobs);
+    let (run_s, timed) = ablation::run_seconds(jobs);
     let runs_line = if timed == jobs.len() {
         format!("; the runs took {run_s:.1}s of run time in all")
     } else {

@@ -144,11 +144,11 @@ pub fn apply_linear(
     x: &Tensor,
     act: Option<Activation>,
 ) -> candle_core::Result<Tensor> {
-    if let (true, Some(b), 2) = (super::kernels::fused_enabled(), l.bias(), x.rank()) {
-        if x.device().is_cpu() {
-            let a = act.map(Activation::fused).unwrap_or(LinearAct::Identity);
-            return super::kernels::dense(x, l.weight(), b, a);
-        }
+    if let (true, Some(b), 2) = (super::kernels::fused_enabled(), l.bias(), x.rank())
+        && x.device().is_cpu()
+    {
+        let a = act.map(Activation::fused).unwrap_or(LinearAct::Identity);
+        return super::kernels::dense(x, l.weight(), b, a);
     }
     let z = l.forward(x)?;
     match act {

@@ -84,7 +84,7 @@ fn checkpoints_without_a_checksum_still_load() {
         .expect("checksum entry");
     let mut json = serde_json::to_vec(&header).unwrap();
     // safetensors pads the header with spaces to keep the data 8-byte aligned.
-    while json.len() % 8 != 0 {
+    while !json.len().is_multiple_of(8) {
         json.push(b' ');
     }
     let mut old = (json.len() as u64).to_le_bytes().to_vec();

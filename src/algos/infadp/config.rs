@@ -171,10 +171,10 @@ impl InfadpConfig {
                 self.explore_std
             ));
         }
-        if let Some(g) = self.max_grad_norm {
-            if !(g.is_finite() && g > 0.0) {
-                return Err(format!("infadp.max_grad_norm must be > 0 (got {g})"));
-            }
+        if let Some(g) = self.max_grad_norm
+            && !(g.is_finite() && g > 0.0)
+        {
+            return Err(format!("infadp.max_grad_norm must be > 0 (got {g})"));
         }
         if self.burn_in > 0 && self.rollout_state == RolloutState::Stored {
             return Err(

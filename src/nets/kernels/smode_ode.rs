@@ -426,7 +426,7 @@ fn bwd_chunked<T: Real + Send + Sync>(
         gf.extend_from_slice(&f);
         gs.extend_from_slice(&s);
         for (acc, v) in gp.iter_mut().zip(g) {
-            *acc = *acc + v;
+            *acc += v;
         }
     }
     (gf, gs, gp)
