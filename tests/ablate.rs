@@ -188,6 +188,24 @@ fn reduced_lqr_grid_end_to_end_and_resume() {
     let o = smode(&more, tmp.path());
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(std::fs::read_to_string(&one).unwrap(), stamped);
+
+    // A grid of fewer seeds shares the directory: an old result it does not plan is given the
+    // count too, before that grid writes its own into grid.yaml.
+    let unplanned = dir.join("runs/smode-noise0.3-s1/result.csv");
+    let old = "variant,noise,seed,tar,fluctuation,wall_s\nsmode,0.3,1,-40.25,0.03,2.0\n";
+    std::fs::write(&unplanned, old).unwrap();
+    let mut fewer = more.clone();
+    let seeds = fewer.iter().position(|a| *a == "--seeds").unwrap() + 1;
+    fewer[seeds] = "1";
+    fewer[at] = "5";
+    let o = smode(&fewer, tmp.path());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        std::fs::read_to_string(&unplanned).unwrap(),
+        "variant,noise,seed,tar,fluctuation,episodes,wall_s\nsmode,0.3,1,-40.25,0.03,3,2.0\n"
+    );
+    let grid = std::fs::read_to_string(dir.join("grid.yaml")).unwrap();
+    assert!(grid.contains("eval_episodes: 5"), "{grid}");
 }
 
 fn png_size(path: &Path) -> (u32, u32) {

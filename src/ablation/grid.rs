@@ -319,7 +319,7 @@ fn planned_once(jobs: &[Job], env: EnvKind) -> Result<()> {
 }
 
 /// `eval_episodes` of the grid.yaml an earlier invocation left in `out` (None: no readable one).
-fn earlier_eval_episodes(out: &Path) -> Option<usize> {
+pub(crate) fn earlier_eval_episodes(out: &Path) -> Option<usize> {
     let text = std::fs::read_to_string(out.join("grid.yaml")).ok()?;
     let v: serde_yaml_ng::Value = serde_yaml_ng::from_str(&text).ok()?;
     usize::try_from(v.get("eval_episodes")?.as_u64()?).ok()

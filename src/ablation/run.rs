@@ -87,23 +87,27 @@ pub fn read_result(job: &Job) -> Option<RunResult> {
     })
 }
 
-/// Write the episode count into every `result.csv` from before the `episodes` column, taking
-/// it from the grid.yaml beside them (`earlier_episodes`). Called before grid.yaml is written
-/// again: a grid of another count that stops part way must not leave those results counting at
-/// its count. A run another process holds (a cell evaluating it again) is left to that process,
-/// which writes its own count; without a grid.yaml the count is unknown and nothing is written.
-pub fn record_earlier_counts(jobs: &[Job]) -> Result<()> {
-    for job in jobs {
-        let Some(n) = job.earlier_episodes else {
-            continue;
-        };
-        if result_fields(job).is_none_or(|f| f.contains_key("episodes")) {
+/// Write the episode count of the grid.yaml in `out` into every `result.csv` under
+/// `out/runs/` from before the `episodes` column, planned in this grid or not (a grid of fewer
+/// seeds or levels shares the directory). Called before grid.yaml is written again: a grid of
+/// another count that stops part way must not leave those results counting at its count.
+/// Without a grid.yaml the count is unknown and nothing is written. A run another process holds
+/// is an error, so that grid.yaml is not rewritten while a result of it may still lack its count.
+pub fn record_earlier_counts(out: &Path) -> Result<()> {
+    let Some(n) = super::grid::earlier_eval_episodes(out) else {
+        return Ok(());
+    };
+    let Ok(entries) = std::fs::read_dir(out.join("runs")) else {
+        return Ok(());
+    };
+    for dir in entries.filter_map(|e| e.ok()).map(|e| e.path()) {
+        let path = dir.join(RESULT_FILE);
+        let lacks_count =
+            |p: &Path| std::fs::read_to_string(p).is_ok_and(|t| with_episodes(&t, n).is_some());
+        if !lacks_count(&path) {
             continue;
         }
-        let Ok(_claim) = DirLock::acquire(&job.dir, "training") else {
-            continue;
-        };
-        let path = job.dir.join(RESULT_FILE);
+        let _claim = DirLock::acquire(&dir, "training")?;
         let Ok(text) = std::fs::read_to_string(&path) else {
             continue;
         };

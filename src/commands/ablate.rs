@@ -65,7 +65,7 @@ pub fn run(cli: &Cli, a: &AblateArgs) -> Result<()> {
 /// The grid's `grid.yaml`, after the results it counts for (those without their own count)
 /// have been given its count, which the new file may change.
 fn write_grid_file(grid: &Grid) -> Result<()> {
-    ablation::record_earlier_counts(&grid.jobs).with_context(|| {
+    ablation::record_earlier_counts(&grid.out).with_context(|| {
         format!(
             "cannot record the episode count of {}'s earlier results",
             grid.out.display()

@@ -1,4 +1,5 @@
-"""Table of deployment filters on the 1M both-charges runs (summary.csv from ../run.sh).
+"""Table of deployment filters on trained runs at noise 0.2 (a summary.csv of ../run.sh: the 1M
+both-charges runs here, the 1M default runs in ../default1m).
 
 Per net, filter and β: the mean ± std over seeds of TAR and fluctuation, the worst seed's TAR,
 and the mean fluctuation over the unfiltered MLP's.

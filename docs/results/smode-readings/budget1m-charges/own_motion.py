@@ -10,8 +10,8 @@ tables. Per condition and seed:
 - |Δδ|, |Δa|: the mean absolute change of each action alone (steering, acceleration);
 - from t 20: the part of fluct made after the episode's first 20 steps (its sum over t >= 20
   divided by the episode's steps, so the two parts add up to fluct);
-- above 0.1: the share of the action changes' energy (Σ Δa², both actions) at frequencies above
-  0.1 cycles per step (periods under 10 steps), from each episode's DFT of Δa.
+- above 0.1: the share of the action changes' energy (both actions, each episode's Δa less its
+  mean) at frequencies above 0.1 cycles per step (periods under 10 steps), from its DFT.
 Then, per seed, the root mean square of Δa without and with noise, and the part the noise adds
 under the reading that the noise-driven and the noise-free changes are uncorrelated (energies
 add): sqrt(rms_noisy² − rms_free²).
