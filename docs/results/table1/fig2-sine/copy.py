@@ -1,8 +1,8 @@
 """Copy what table.py reads (and the run records) from trained run directories into the repo:
-config.yaml, progress.csv, eval/gaussian-0.05/eval.csv and eval/gaussian-0/eval.csv, and the fluctuation traces cut to the
-columns table.py reads (episode, t, action_0, action_1, state_4; the full traces are 4–5 MB a run).
+config.yaml, progress.csv, eval/gaussian-<level>/eval.csv and eval/gaussian-0/eval.csv, and the
+fluctuation traces cut to the columns table.py reads (episode, t, action_0, action_1, state_4; the full traces are 4–5 MB a run).
 
-Usage: python3 copy.py <dir holding mlp-s<seed>, smode-s<seed>> <dest> <seeds>
+Usage: python3 copy.py <dir holding mlp-s<seed>, smode-s<seed>> <dest> <seeds> [level, default 0.05]
 """
 import csv
 import os
@@ -23,15 +23,16 @@ def lite(src, dst):
 
 def main():
     runs, dest, seeds = sys.argv[1], sys.argv[2], int(sys.argv[3])
+    level = "gaussian-" + (sys.argv[4] if len(sys.argv) > 4 else "0.05")
     for s in range(seeds):
         for net in ["mlp", "smode"]:
             src, dst = f"{runs}/{net}-s{s}", f"{dest}/{net}-s{s}"
-            for leg in ["gaussian-0.05", "gaussian-0"]:
+            for leg in [level, "gaussian-0"]:
                 os.makedirs(f"{dst}/eval/{leg}", exist_ok=True)
-            files = ["config.yaml", "progress.csv", "eval/gaussian-0.05/eval.csv", "eval/gaussian-0/eval.csv"]
+            files = ["config.yaml", "progress.csv", f"eval/{level}/eval.csv", "eval/gaussian-0/eval.csv"]
             for f in files:
                 shutil.copy(f"{src}/{f}", f"{dst}/{f}")
-            legs = ["gaussian-0.05"] + (["mpc"] if net == "mlp" else [])
+            legs = [level] + (["mpc"] if net == "mlp" else [])
             for leg in legs:
                 lite(f"{src}/fluctuation/{leg}/trace.csv", f"{dst}/fluctuation/{leg}/trace.csv")
                 shutil.copy(f"{src}/fluctuation/{leg}/episodes.csv", f"{dst}/fluctuation/{leg}/episodes.csv")

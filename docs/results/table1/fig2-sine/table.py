@@ -1,15 +1,16 @@
-"""Fig. 2's sine curve: the MLP and SmODE trained on vehicle-sine at Gaussian 0.05, per seed.
+"""Fig. 2's sine curve: the MLP and SmODE trained on vehicle-sine at Gaussian <level> (default
+0.05), per seed.
 
-Reads, under <dir>/<net>-s<seed>/: eval/gaussian-0.05/eval.csv (`smode eval`, 20 episodes,
+Reads, under <dir>/<net>-s<seed>/: eval/gaussian-<level>/eval.csv (`smode eval`, 20 episodes,
 carried state; SmODE's stateless twin and layer-1 time constant), eval/gaussian-0/eval.csv (the
 same without noise) and
-fluctuation/gaussian-0.05/trace.csv (`smode fluctuation --mpc`, 20 episodes), and the MPC's
+fluctuation/gaussian-<level>/trace.csv (`smode fluctuation --mpc`, 20 episodes), and the MPC's
 fluctuation/mpc/trace.csv beside the MLP run (the first one traced). The paper's Fig. 2 claims,
-at noise 0.05, a lower fluctuation for SmODE and "smaller variations in lateral velocity"; the lateral velocity v
-(state_4, m/s) is read two ways per episode: its RMS, and the mean |v_t − v_{t−1}|, each averaged
+at noise 0.05, a lower fluctuation for SmODE and "smaller variations in lateral velocity"; the
+lateral velocity v (state_4, m/s) is read two ways per episode: its RMS, and the mean |v_t − v_{t−1}|, each averaged
 over episodes.
 
-Usage: python3 table.py <dir> <seeds>
+Usage: python3 table.py <dir> <seeds> [level]
 """
 import csv
 import math
@@ -36,7 +37,7 @@ def lateral(path):
 
 def main():
     root, seeds = sys.argv[1], int(sys.argv[2])
-    lvl = "gaussian-0.05"
+    lvl = "gaussian-" + (sys.argv[3] if len(sys.argv) > 3 else "0.05")
     print("| seed | MLP TAR / fluct | SmODE TAR / fluct | SmODE ÷ MLP fluct | fluct without noise: MLP / SmODE | SmODE τ L1 / stateless TAR | lateral v RMS: MLP / SmODE / MPC | mean \\|Δv\\|: MLP / SmODE / MPC |")
     print("|---|---|---|---|---|---|---|---|")
     acc = defaultdict(list)
