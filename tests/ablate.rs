@@ -673,3 +673,111 @@ fn sigint_keeps_finished_runs_and_the_same_command_continues() {
     .unwrap();
     assert_eq!(r.records().count(), 8);
 }
+
+/// A grid run continued from a checkpoint that other matrix kernels trained says so, as
+/// `smode train --resume` does, whether one cell continues (`--cell`) or the whole grid.
+#[test]
+#[ignore = "slow tier: a 15k-step LQR run stopped and finished twice, ~1 min"]
+fn a_grid_run_continued_on_other_kernels_says_so() {
+    use ::smode::checkpoint::{self, Header, KERNELS_KEY};
+    use std::time::{Duration, Instant};
+    let tmp = tempfile::tempdir().unwrap();
+    let args = [
+        "--quiet",
+        "--out",
+        "a",
+        "ablate",
+        "--env",
+        "lqr",
+        "--variants",
+        "baseline",
+        "--seeds",
+        "1",
+        "--levels",
+        "0.2",
+        "--steps",
+        "15000",
+        "--eval-episodes",
+        "2",
+    ];
+    let cell = [args.as_slice(), &["--cell", "0"]].concat();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_smode"))
+        .args(&cell)
+        .current_dir(tmp.path())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let run = tmp
+        .path()
+        .join("a/ablation-lqr-regularisers/runs/baseline-noise0.2-s0");
+    let t0 = Instant::now();
+    while !run.join("config.yaml").is_file() {
+        assert!(child.try_wait().unwrap().is_none(), "the cell ended early");
+        assert!(
+            t0.elapsed() < Duration::from_secs(300),
+            "the cell never started"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(1500));
+    let st = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{err}");
+
+    // As if trained elsewhere up to here: a family this machine does not have.
+    let last = run.join("checkpoints/last.safetensors");
+    let loaded = checkpoint::load(&last).unwrap();
+    let m = &loaded.meta;
+    let header = Header {
+        env: m["env"].clone(),
+        net: m["net"].clone(),
+        algo: m["algo"].clone(),
+        obs_dim: m["obs_dim"].parse().unwrap(),
+        act_dim: m["act_dim"].parse().unwrap(),
+        step: m["step"].parse().unwrap(),
+    };
+    let step = header.step;
+    let mut extra = m.clone();
+    extra.insert(KERNELS_KEY.into(), "other-family".into());
+    checkpoint::save_with_meta(&last, &header, &loaded.tensors, &extra).unwrap();
+    // The same grid twice over: one continued by its cell, one by the whole grid.
+    let st = Command::new("cp")
+        .args(["-a", "a", "b"])
+        .current_dir(tmp.path())
+        .status()
+        .unwrap();
+    assert!(st.success());
+
+    let here = ::smode::nets::kernels::matmul_kernels();
+    let note = format!("up to step {step} on other-family matrix kernels and continues on {here}");
+    let o = smode(&cell, tmp.path());
+    let (stdout, err) = (
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr),
+    );
+    assert!(o.status.success(), "{err}");
+    assert!(
+        stdout.contains(&format!("cell 0: resuming from step {step}")),
+        "{stdout}"
+    );
+    assert!(err.contains(&note), "{err}");
+
+    let mut grid = args.to_vec();
+    grid[2] = "b";
+    let o = smode(&grid, tmp.path());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains(&note), "{err}");
+    let summary =
+        std::fs::read_to_string(tmp.path().join("b/ablation-lqr-regularisers/summary.md")).unwrap();
+    assert!(
+        summary.contains(&format!("other-family then {here} (1 run)")),
+        "{summary}"
+    );
+}

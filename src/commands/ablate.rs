@@ -90,6 +90,7 @@ fn run_local(cli: &Cli, grid: &Grid, jobs_n: usize) -> Result<()> {
 
     let start = Instant::now();
     let mpc = mpc_baseline(cli, grid, jobs_n)?;
+    kernel_notes(jobs);
     let progress = std::sync::Mutex::new(smode::progress::Progress::new(
         jobs.len() as u64,
         "ablate runs",
@@ -135,6 +136,20 @@ fn run_local(cli: &Cli, grid: &Grid, jobs_n: usize) -> Result<()> {
         out.display()
     );
     Ok(())
+}
+
+/// A note for each of `jobs` that continues a checkpoint trained on other matrix kernels than
+/// this machine's, as `smode train --resume` prints for a run.
+fn kernel_notes(jobs: &[ablation::Job]) {
+    for job in jobs {
+        let ablation::run::Start::Resume(step) = ablation::run::start_of(job) else {
+            continue;
+        };
+        let history = ablation::trained_kernels(job).filter(|k| k != "unrecorded");
+        if let Some(note) = super::kernel_note::on_resume(&job.dir, step, history.as_deref()) {
+            eprintln!("{note}");
+        }
+    }
 }
 
 /// The MPC baseline first, where the grid asks for it: it is minutes, the grid hours, and a
@@ -185,7 +200,8 @@ fn run_cell(cli: &Cli, grid: &Grid, index: usize) -> Result<()> {
             println!(
                 "cell {index}: resuming from step {step} in {}",
                 job.dir.display()
-            )
+            );
+            kernel_notes(std::slice::from_ref(job));
         }
         ablation::run::Start::Trained => println!("cell {index}: trained; evaluating"),
         ablation::run::Start::Fresh => println!("cell {index}: starting in {}", job.dir.display()),

@@ -3,6 +3,7 @@
 mod ablate;
 mod eval;
 mod fluctuation;
+mod kernel_note;
 mod plot;
 mod rollout;
 mod signal;

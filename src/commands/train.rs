@@ -142,19 +142,8 @@ fn resume(cli: &Cli, a: &TrainArgs, dir: &Path, overrides: &[(String, String)]) 
         other => other.into(),
     })?;
     // A warning, not a refusal: the run goes on correctly, only not as it would have there.
-    let here = smode::nets::kernels::matmul_kernels();
-    match at.kernels.as_deref().and_then(|k| k.rsplit(';').next()) {
-        Some(last) if last == here => {}
-        Some(last) => eprintln!(
-            "smode: note: {} was trained up to step {} on {last} matrix kernels and continues on {here}, so it will not match a run trained on one of them bit for bit (docs/reliability.md)",
-            dir.display(),
-            at.step
-        ),
-        None => eprintln!(
-            "smode: note: {}'s checkpoint (step {}) does not record its matrix kernels (an older smode); it continues on {here}, and matches an uninterrupted run bit for bit only if those trained it (docs/reliability.md)",
-            dir.display(),
-            at.step
-        ),
+    if let Some(note) = super::kernel_note::on_resume(dir, at.step, at.kernels.as_deref()) {
+        eprintln!("{note}");
     }
     if !cli.quiet {
         eprintln!(
