@@ -280,13 +280,16 @@ fn obs_tensor(obs: &[f64]) -> candle_core::Result<Tensor> {
     )
 }
 
+/// An episode's actor: `(observation, true state, episode start)` to the action.
+pub type ActFn<'a> = dyn FnMut(&[f64], &[f64], bool) -> Result<Vec<f64>> + 'a;
+
 /// Run `n` episodes of `env`, acting with `act(observation, true state, episode start)`, and
 /// summarise them: the one episode loop behind every evaluation (policies and controllers).
 pub fn run_episodes(
     env: &mut dyn Env,
     n: usize,
     rng: &mut ChaCha12Rng,
-    act: &mut dyn FnMut(&[f64], &[f64], bool) -> Result<Vec<f64>>,
+    act: &mut ActFn,
 ) -> Result<Evaluation> {
     let mut episodes = Vec::with_capacity(n);
     for _ in 0..n {

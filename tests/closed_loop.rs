@@ -31,10 +31,10 @@ struct Echo {
 
 impl Echo {
     fn boxed(coupling: f64) -> Box<dyn Env> {
-        Echo::new(coupling, false)
+        Echo::with_tail(coupling, false)
     }
 
-    fn new(coupling: f64, tail: bool) -> Box<dyn Env> {
+    fn with_tail(coupling: f64, tail: bool) -> Box<dyn Env> {
         Box::new(Echo {
             coupling,
             x: 0.0,
@@ -265,12 +265,14 @@ fn task_filter_and_deployment_filter_agree(tail: bool) {
     let noise = gaussian(0.2);
     let run = |task: Option<f64>, deploy: &DeployFilters| {
         let envs = (0..2)
-            .map(|_| NoisyEnv::new(Echo::new(c, tail), noise.clone(), 0).with_obs_filter(task))
+            .map(|_| {
+                NoisyEnv::new(Echo::with_tail(c, tail), noise.clone(), 0).with_obs_filter(task)
+            })
             .collect();
         let mut meter = ClosedLoopMeter::new(envs, 1, lags).unwrap();
         let tr = trace(
             &net,
-            Echo::new(c, tail),
+            Echo::with_tail(c, tail),
             noise.clone(),
             task,
             1,

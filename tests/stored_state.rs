@@ -24,9 +24,12 @@ fn close(a: &[f32], b: &[f32], what: &str) {
     }
 }
 
+/// Each episode's environment index and observations.
+type Episodes = Vec<(usize, Vec<Vec<f64>>)>;
+
 /// Collect `steps` steps on two LQR environments (interleaved in the buffer) with a SmODE actor,
 /// keeping every episode's observations on the side, independent of the buffer.
-fn collect(net: &str, steps: usize) -> (Box<dyn Actor>, Replay, Vec<(usize, Vec<Vec<f64>>)>) {
+fn collect(net: &str, steps: usize) -> (Box<dyn Actor>, Replay, Episodes) {
     let over = |k: &str, v: &str| (k.to_string(), v.to_string());
     let sc = Scenario::load(
         None,

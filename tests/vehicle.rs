@@ -97,8 +97,9 @@ fn one_step_matches_hand_computation() {
     env.set_state(s);
     let es = env.step(&action).unwrap();
     assert!((es.reward - reward).abs() < 1e-12);
-    for i in 0..7 {
-        assert!((env.true_state()[i] - expect[i]).abs() < 1e-12);
+    assert_eq!(env.true_state().len(), expect.len());
+    for (got, want) in env.true_state().iter().zip(&expect) {
+        assert!((got - want).abs() < 1e-12);
     }
     // Observation of the new state: the current reference point in the ego frame, then v, ω.
     let [x2, y2, phi2, u2, v2, w2, t2] = expect;

@@ -50,12 +50,15 @@ pub struct Transition {
     pub episode_start: bool,
 }
 
+/// One recurrent state row per environment.
+type StateRows = Vec<Vec<f32>>;
+
 pub struct Envs {
     slots: Vec<Slot>,
     /// Recurrent actor state of every environment [N, S]; None is the zero state.
     state: Option<Tensor>,
     /// Rows of the state before and after the last policy forward, for the next transitions.
-    acted: Option<(Vec<Vec<f32>>, Vec<Vec<f32>>)>,
+    acted: Option<(StateRows, StateRows)>,
     pool: Option<rayon::ThreadPool>,
     obs_dim: usize,
     act_dim: usize,

@@ -304,7 +304,8 @@ fn cholesky_solve(a: &mut [f64], b: &[f64], n: usize) -> Option<Vec<f64>> {
         for k in 0..j {
             d -= a[j * n + k] * a[j * n + k];
         }
-        if !(d > 0.0) || !d.is_finite() {
+        // A NaN pivot is not finite, so it is refused too.
+        if d <= 0.0 || !d.is_finite() {
             return None;
         }
         let d = d.sqrt();

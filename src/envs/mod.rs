@@ -92,8 +92,9 @@ impl EnvConfig {
                 .init_low
                 .iter()
                 .zip(&self.init_high)
-                // The box is sampled uniformly: its width must be finite too.
-                .any(|(l, h)| !(l <= h) || !(h - l).is_finite())
+                // The box is sampled uniformly: its width must be finite too (a NaN bound
+                // makes it NaN).
+                .any(|(l, h)| l > h || !(h - l).is_finite())
         {
             return Err(
                 "env_config.init_low and init_high must be finite, of equal length, low <= high, with a finite width"

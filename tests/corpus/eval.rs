@@ -219,7 +219,7 @@ corpus! {
         |w| {
             edit(w, CONFIG, |b| {
                 let t = String::from_utf8(b).unwrap();
-                t[..t.find("\ninfadp:").unwrap() + 1].as_bytes().to_vec()
+                t.as_bytes()[..t.find("\ninfadp:").unwrap() + 1].to_vec()
             })
         },
     ),
