@@ -523,4 +523,88 @@ fn train_smoke_through_binary() {
         "the MPC episode must start from the policy's initial state"
     );
     assert!(fl.join("gaussian-0.05").join("fluctuation.png").is_file());
+
+    // Runs of tasks that plot different states by default (the vehicle's lateral velocity,
+    // LQR's state 0) share one state panel: refused before any trace is written, whichever
+    // run comes first, and accepted with --state-index.
+    let smode = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_smode"))
+            .args(args)
+            .current_dir(tmp.path())
+            .output()
+            .expect("run smode")
+    };
+    let lqr = [
+        "--quiet",
+        "--out",
+        "runs",
+        "train",
+        "--env",
+        "lqr",
+        "--net",
+        "mlp",
+        "--steps",
+        "200",
+        "--set",
+        "infadp.warmup_steps=50",
+        "--name",
+        "lqr",
+    ];
+    assert!(smode(&lqr).status.success());
+    for runs in [["runs/veh", "runs/lqr"], ["runs/lqr", "runs/veh"]] {
+        let o = smode(&[
+            "fluctuation",
+            "--episodes",
+            "1",
+            "--noise",
+            "0.1",
+            "--run",
+            runs[0],
+            "--run",
+            runs[1],
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains("pass --state-index"), "{err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        for r in runs {
+            assert!(!tmp.path().join(r).join("fluctuation/gaussian-0.1").exists());
+        }
+    }
+    let o = smode(&[
+        "fluctuation",
+        "--episodes",
+        "1",
+        "--noise",
+        "0.1",
+        "--state-index",
+        "0",
+        "--run",
+        "runs/veh",
+        "--run",
+        "runs/lqr",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = smode(&[
+        "fluctuation",
+        "--episodes",
+        "1",
+        "--noise",
+        "0.2",
+        "--state-index",
+        "4",
+        "--run",
+        "runs/veh",
+        "--run",
+        "runs/lqr",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--state-index 4 is out of range: lqr"),
+        "{err}"
+    );
+    assert!(
+        !fl.join("gaussian-0.2").exists(),
+        "a trace was written before the refusal"
+    );
 }

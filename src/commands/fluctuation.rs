@@ -30,7 +30,7 @@ pub fn run(cli: &Cli, a: &FluctuationArgs) -> Result<()> {
     let first = &runs[0].scenario;
     let mpc_model = if a.mpc { Some(mpc_model(&runs)?) } else { None };
     let probe = smode::envs::make_env(first.env, &first.env_config)?;
-    let state_index = a.state_index.unwrap_or(probe.plot_state_index());
+    let state_index = state_index(a.state_index, &runs)?;
     let (mut actions, mut states) = (Vec::new(), Vec::new());
     let mut figure_default = None;
     // With a filter, every run is traced twice, as trained and through the filter.
@@ -93,6 +93,33 @@ fn check_args(a: &FluctuationArgs) -> Result<()> {
     Ok(())
 }
 
+/// The true-state component the figure plots, the same for every run (one panel): `--state-index`
+/// or the tasks' default, checked against every run's task before anything is written.
+fn state_index(flag: Option<usize>, runs: &[TrainedRun]) -> Result<usize> {
+    let mut tasks = Vec::new();
+    for r in runs {
+        let sc = &r.scenario;
+        let env = smode::envs::make_env(sc.env, &sc.env_config)?;
+        tasks.push((sc.env, env.plot_state_index(), env.state_dim()));
+    }
+    let (first_env, first_default, _) = tasks[0];
+    let index = match flag {
+        Some(i) => i,
+        None => {
+            if let Some((env, d, _)) = tasks.iter().find(|t| t.1 != first_default) {
+                bail!(
+                    "the runs are of tasks that plot different states by default ({first_env}: state {first_default}, {env}: state {d}); pass --state-index, or trace them apart"
+                );
+            }
+            first_default
+        }
+    };
+    if let Some((env, _, dim)) = tasks.iter().find(|t| index >= t.2) {
+        bail!("--state-index {index} is out of range: {env} has {dim} state components");
+    }
+    Ok(index)
+}
+
 /// The task model for `--mpc`, checked before anything is written.
 fn mpc_model(runs: &[TrainedRun]) -> Result<Box<dyn Model>> {
     let first = &runs[0].scenario;
@@ -123,13 +150,6 @@ fn trace_run(
         .with_overrides(a.noise_kind, a.noise.as_deref(), sc.env)
         .map_err(anyhow::Error::msg)?;
     let env = smode::envs::make_env(sc.env, &sc.env_config)?;
-    if state_index >= env.state_dim() {
-        bail!(
-            "--state-index {state_index} is out of range: {} has {} state components",
-            sc.env,
-            env.state_dim()
-        );
-    }
     let seed = cli.seed.unwrap_or(sc.seed);
     let sensor_dims = env.obs_dim() - env.clean_obs_tail();
     let obs_filter = sc.env_config.obs_filter.map(|f| f.beta);
