@@ -96,7 +96,13 @@ pub fn save_with_meta(
 /// on the families it names (docs/reliability.md, "Same seed, same numbers").
 pub const KERNELS_KEY: &str = "matmul_kernels";
 
-/// The [`KERNELS_KEY`] entry of a run continued on `now` after `earlier` (`None`: a checkpoint
+/// Metadata key of the compute-thread counts (`--threads`) a run was trained with, listed as
+/// [`KERNELS_KEY`] lists families ("2", or "2;1" for a run resumed with one thread): the fused
+/// kernels split their sums by thread, so a seed reproduces a run bit for bit only at the same
+/// count (docs/reliability.md, "Same seed, same numbers").
+pub const THREADS_KEY: &str = "compute_threads";
+
+/// The [`KERNELS_KEY`] (or [`THREADS_KEY`]) entry of a run continued on `now` after `earlier` (`None`: a checkpoint
 /// that did not record it, named "unrecorded").
 pub fn kernel_history(earlier: Option<&str>, now: &str) -> String {
     let mut families: Vec<&str> = match earlier {

@@ -17,7 +17,9 @@ use smode::nets::NetKind;
     about = "Train and evaluate smooth RL policies (SmODE, LTC, LipsNet, MLP) under observation noise"
 )]
 pub struct Cli {
-    /// Random seed (weights, environment, noise, replay); overrides the scenario's.
+    /// Random seed. train: the run's (weights, environment, noise, replay), overriding the
+    /// scenario's; eval and fluctuation: the evaluated episodes' (a `-seed<N>` folder), not the
+    /// run's own.
     #[arg(long, global = true)]
     pub seed: Option<u64>,
     /// Directory that holds run directories (default: runs); for `rollout`, the trace CSV to write.

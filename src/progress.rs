@@ -103,8 +103,9 @@ impl Progress {
         if let Some(b) = &self.bar {
             b.finish_with_message(msg.to_string());
         } else if self.plain {
+            let sep = if msg.is_empty() { "" } else { " " };
             eprintln!(
-                "{} done in {:.1}s {msg}",
+                "{} done in {:.1}s{sep}{msg}",
                 self.label,
                 self.start.elapsed().as_secs_f64()
             );

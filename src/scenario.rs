@@ -12,6 +12,7 @@ use crate::algos::caps::CapsConfig;
 use crate::algos::dsac::DsacConfig;
 use crate::algos::infadp::InfadpConfig;
 use crate::algos::sac::SacConfig;
+use crate::algos::settings::LoopConfig;
 use crate::algos::td3::Td3Config;
 use crate::envs::mujoco::Task;
 use crate::envs::vehicle::RefPath;
@@ -275,6 +276,16 @@ impl Scenario {
     /// The algorithm this run uses (the task's default when unset).
     pub fn algo(&self) -> AlgoKind {
         self.algo.unwrap_or_else(|| AlgoKind::default_for(self.env))
+    }
+
+    /// The training loop's settings of the run's algorithm.
+    pub fn loop_config(&self) -> LoopConfig {
+        match self.algo() {
+            AlgoKind::Infadp => self.infadp.loop_config(),
+            AlgoKind::Dsac => self.dsac.loop_,
+            AlgoKind::Sac => self.sac.loop_,
+            AlgoKind::Td3 => self.td3.loop_,
+        }
     }
 
     /// The first setting (as a dotted key) in which two scenarios differ, other than `steps`

@@ -87,7 +87,14 @@ pub fn train(sc: &Scenario, dir: &Path, quiet: bool) -> Result<TrainOutcome> {
 /// Train with the scenario's algorithm, as `opts` says. The caller holds `dir`'s
 /// [`crate::rundir::DirLock`], so no other process trains in it meanwhile.
 pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<TrainOutcome> {
-    let trainer = if opts.resume {
+    prepare(sc, dir, opts)?.run()
+}
+
+/// The run, built (or continued, as `opts.resume` says) with every check of its files done, and
+/// nothing trained yet: `smode train` says what it starts only once this stands, so a refused
+/// resume prints its error alone.
+pub fn prepare<'a>(sc: &'a Scenario, dir: &'a Path, opts: &'a TrainOptions) -> Result<Trainer<'a>> {
+    Ok(if opts.resume {
         let t = Trainer::resume(sc, dir, opts)?;
         // `train --resume --steps` may raise the budget: the run's config says so only once
         // every check of the checkpoint and progress.csv has passed, so a refused resume
@@ -99,8 +106,7 @@ pub fn train_with(sc: &Scenario, dir: &Path, opts: &TrainOptions) -> Result<Trai
         t
     } else {
         Trainer::new(sc, dir, opts)?
-    };
-    trainer.run()
+    })
 }
 
 /// Build the scenario's agent for a task of these sizes, with its loop settings.
@@ -180,6 +186,9 @@ pub struct Trainer<'a> {
     /// Checkpoints save the replay buffer: with `--save-buffer`, and on resume whenever the
     /// checkpoint resumed from has one, so continuing a run never drops what it kept.
     save_buffer: bool,
+    /// Warnings about how the run is set up, printed (unless quiet) when it starts training, so
+    /// a run refused while it is prepared prints only its error.
+    notes: Vec<String>,
 }
 
 /// INFADP's motion charge on the noise-free twin with no noise charge tying the twin to the noisy
@@ -195,25 +204,27 @@ fn motion_charge_alone(sc: &Scenario) -> bool {
 impl<'a> Trainer<'a> {
     /// A fresh run in `dir`.
     pub fn new(sc: &'a Scenario, dir: &'a Path, opts: &'a TrainOptions) -> Result<Self> {
-        let t = Self::build(sc, dir, opts)?;
-        if !opts.quiet && motion_charge_alone(sc) {
-            eprintln!(
-                "smode: warning: infadp.loop_motion_penalty without infadp.loop_noise_penalty under noise charges the clean twin only; on vehicle-dlc such policies learned to hold still on clean inputs and could not steer without noise (docs/algorithms.md); set infadp.loop_noise_penalty too"
+        let mut t = Self::build(sc, dir, opts)?;
+        if motion_charge_alone(sc) {
+            t.notes.push(
+                "smode: warning: infadp.loop_motion_penalty without infadp.loop_noise_penalty under noise charges the clean twin only; on vehicle-dlc such policies learned to hold still on clean inputs and could not steer without noise (docs/algorithms.md); set infadp.loop_noise_penalty too".into(),
             );
         }
-        if !opts.quiet && t.lc.warmup_steps >= sc.steps {
-            eprintln!(
+        if t.lc.warmup_steps >= sc.steps {
+            let note = format!(
                 "smode: warning: this run makes no gradient update: its warm-up is {} steps of a {}-step budget; raise --steps or lower {}.warmup_steps",
                 t.lc.warmup_steps,
                 sc.steps,
                 sc.algo()
             );
+            t.notes.push(note);
         }
-        if !opts.save_buffer && !opts.quiet && sc.steps > 100_000 {
-            eprintln!(
+        if !opts.save_buffer && sc.steps > 100_000 {
+            let note = format!(
                 "smode: checkpoints leave out the replay buffer ({:.0} MB at capacity); --save-buffer keeps it so a resumed run is bit-identical",
                 t.replay.bytes_at_capacity() as f64 / 1e6
             );
+            t.notes.push(note);
         }
         t.rec.create_dir()?;
         Ok(t)
@@ -274,6 +285,7 @@ impl<'a> Trainer<'a> {
             state_dim,
             hid_dim,
             save_buffer: opts.save_buffer,
+            notes: Vec::new(),
         })
     }
 
@@ -282,6 +294,7 @@ impl<'a> Trainer<'a> {
         let ResumePoint {
             path,
             kernels,
+            threads,
             tensors,
             state: s,
         } = point;
@@ -316,14 +329,37 @@ impl<'a> Trainer<'a> {
             interval: self.sc.eval.interval,
             stride: self.envs.len() as u64,
         };
-        self.rec
-            .resume(s.step, due, best, s.wall_s, kernels.as_deref())
+        self.rec.resume(
+            s.step,
+            due,
+            best,
+            s.wall_s,
+            (kernels.as_deref(), threads.as_deref()),
+        )
     }
 
-    /// The buffer saved with the checkpoint at this step.
+    /// The buffer saved with the checkpoint at this step. Without it the run cannot continue
+    /// as the checkpoint says (bit for bit), so a missing or damaged one is an error.
     fn restore_replay(&mut self, meta: &ReplayMeta) -> Result<()> {
         let file = self.rec.checkpoint_dir().join(replay_file(self.step));
-        let saved = checkpoint::load(&file)?;
+        let fix = "restore the file from a copy, or train the run again without --resume";
+        let saved = checkpoint::load(&file).map_err(|e| match e {
+            Error::Read { source, .. } if source.kind() == std::io::ErrorKind::NotFound => {
+                Error::Checkpoint {
+                    path: file.clone(),
+                    msg: format!(
+                        "the replay buffer saved with last.safetensors is missing, and the run continues only with it; {fix}"
+                    ),
+                }
+            }
+            Error::Corrupted { what, .. } => Error::Checkpoint {
+                path: file.clone(),
+                msg: format!(
+                    "the replay buffer saved with last.safetensors is {what}, and the run continues only with it; {fix}"
+                ),
+            },
+            other => other,
+        })?;
         self.replay
             .restore(&saved.tensors, meta)
             .map_err(|msg| Error::Checkpoint { path: file, msg })
@@ -336,17 +372,20 @@ impl<'a> Trainer<'a> {
             .batch_size
             .max(lc.warmup_steps as usize)
             .min(lc.buffer_size);
-        if !self.opts.quiet {
-            eprintln!(
-                "smode: the replay buffer was not saved (--save-buffer); it refills with {} transitions before updates resume",
-                self.min_replay
-            );
-        }
+        self.notes.push(format!(
+            "smode: the replay buffer was not saved (--save-buffer); it refills with {} transitions before updates resume",
+            self.min_replay
+        ));
     }
 
     /// Train to the step budget: collect, update, and at each evaluation interval evaluate and
     /// checkpoint; a stop request checkpoints and returns [`Error::Interrupted`].
     pub fn run(mut self) -> Result<TrainOutcome> {
+        if !self.opts.quiet {
+            for note in self.notes.drain(..) {
+                eprintln!("{note}");
+            }
+        }
         let steps = self.sc.steps;
         let interval = match self.sc.eval.interval {
             0 => steps,

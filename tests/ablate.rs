@@ -781,3 +781,50 @@ fn a_grid_run_continued_on_other_kernels_says_so() {
         "{summary}"
     );
 }
+
+/// A grid whose warm-up fills its budget trains policies that never got an update: `smode
+/// train`'s warning, once for the grid; a grid that updates gets none.
+#[test]
+fn a_grid_without_updates_is_warned_of() {
+    let tmp = tempfile::tempdir().unwrap();
+    let grid = |steps: &str, warmup: &str| {
+        let file = tmp.path().join(format!("grid-{steps}.yaml"));
+        std::fs::write(
+            &file,
+            format!("env: lqr\nwhat: regularisers\nset:\n  infadp.warmup_steps: {warmup}\n"),
+        )
+        .unwrap();
+        let o = smode(
+            &[
+                "--quiet",
+                "--out",
+                &format!("g{steps}"),
+                "ablate",
+                "--config",
+                file.to_str().unwrap(),
+                "--variants",
+                "baseline,no-state-bound",
+                "--seeds",
+                "1",
+                "--levels",
+                "0.2",
+                "--steps",
+                steps,
+                "--eval-episodes",
+                "1",
+            ],
+            tmp.path(),
+        );
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        assert!(o.status.success(), "{err}");
+        err
+    };
+    let err = grid("300", "1000");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("2 of 2 runs make no gradient update: the warm-up of 1000 steps fills the 300-step budget"),
+        "{err}"
+    );
+    let err = grid("400", "100");
+    assert!(!err.contains("no gradient update"), "{err}");
+}

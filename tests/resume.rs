@@ -490,7 +490,8 @@ fn resume_refuses_changes_and_finished_runs() {
         ),
     ] {
         std::fs::write(cwd.join("runs/r/progress.csv"), &damaged).unwrap();
-        one_line_error(&["--steps", "800", "--quiet"], needle);
+        // Not quiet: what a resume announces comes only once its checks have passed.
+        one_line_error(&["--steps", "800"], needle);
         assert_eq!(
             std::fs::read(cwd.join("runs/r/config.yaml")).unwrap(),
             config,
@@ -536,6 +537,73 @@ fn resume_refuses_changes_and_finished_runs() {
     );
     ok(&o, "resume without buffer");
     assert_eq!(steps_column(&cwd.join("runs/r")), vec![200, 400, 600, 800]);
+}
+
+/// A run whose saved replay buffer is gone or damaged cannot continue as its checkpoint says: one
+/// line names the buffer and the fix, and the run's files stay as they were.
+#[test]
+fn a_missing_or_damaged_replay_buffer_is_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cwd = tmp.path();
+    let mut args = with_name(
+        &[
+            "--env",
+            "lqr",
+            "--net",
+            "mlp",
+            "--steps",
+            "400",
+            "--set",
+            "eval.interval=200",
+        ],
+        "r",
+    );
+    args.extend(["--set", "eval.episodes=1", "--save-buffer"]);
+    ok(&smode(&args, cwd), "short run");
+    let run = cwd.join("runs/r");
+    let buffer = run.join("checkpoints/replay-400.safetensors");
+    let saved = std::fs::read(&buffer).unwrap();
+    let files = || {
+        let mut v: Vec<(String, Vec<u8>)> = [
+            "config.yaml",
+            "progress.csv",
+            "checkpoints/last.safetensors",
+        ]
+        .iter()
+        .map(|f| (f.to_string(), std::fs::read(run.join(f)).unwrap()))
+        .collect();
+        v.push(("buffer".into(), std::fs::read(&buffer).unwrap_or_default()));
+        v
+    };
+    let refused = |needle: &str| {
+        let before = files();
+        let o = smode(
+            &[
+                "--out", "runs", "train", "--resume", "runs/r", "--steps", "800",
+            ],
+            cwd,
+        );
+        let err = String::from_utf8_lossy(&o.stderr).trim().to_string();
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(
+            err.contains(needle) && err.contains("or train the run again without --resume"),
+            "{err}"
+        );
+        assert!(files() == before, "a refused resume changed the run");
+    };
+    std::fs::remove_file(&buffer).unwrap();
+    refused("replay-400.safetensors: the replay buffer saved with last.safetensors is missing");
+    std::fs::write(&buffer, &saved[..saved.len() / 2]).unwrap();
+    refused("the replay buffer saved with last.safetensors is truncated or corrupted");
+    std::fs::write(&buffer, &saved).unwrap();
+    let o = smode(
+        &[
+            "--out", "runs", "--quiet", "train", "--resume", "runs/r", "--steps", "600",
+        ],
+        cwd,
+    );
+    ok(&o, "resume with the buffer restored");
 }
 
 /// A run that saved its buffer keeps saving it when resumed without `--save-buffer`: the resumed
@@ -762,8 +830,9 @@ fn physics_faults_are_counted_by_the_training_envs() {
     assert_eq!(again.faults, 1);
 }
 
-/// Every checkpoint names the matrix-kernel families that trained it, a run resumed on another
-/// family says so and keeps both, and eval.csv records the checkpoint's step and families.
+/// Every checkpoint names the matrix-kernel families and the thread counts that trained it, a run
+/// resumed on another family or count says so and keeps both, and eval.csv records the
+/// checkpoint's step and families.
 #[test]
 fn checkpoints_and_eval_csv_record_the_kernel_families() {
     use ::smode::checkpoint::{self, Header, KERNELS_KEY};
@@ -806,13 +875,63 @@ fn checkpoints_and_eval_csv_record_the_kernel_families() {
     );
     assert_eq!(entry("last.safetensors"), format!("other-family;{here}"));
 
+    // The thread counts likewise: continued with two threads, the run says so and keeps both.
+    let threads =
+        |file: &str| checkpoint::verify(&ckpt.join(file)).unwrap()[checkpoint::THREADS_KEY].clone();
+    assert_eq!(threads("last.safetensors"), "1");
+    let o = smode(
+        &[
+            "--out",
+            "runs",
+            "--quiet",
+            "--threads",
+            "2",
+            "train",
+            "--resume",
+            "runs/r",
+            "--steps",
+            "800",
+        ],
+        cwd,
+    );
+    ok(&o, "resume with another thread count");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("up to step 600 with 1 compute threads and continues with 2")
+            && err.contains("pass --threads 1"),
+        "{err}"
+    );
+    assert!(!err.contains("matrix kernels"), "{err}");
+    assert_eq!(threads("last.safetensors"), "1;2");
+    let o = smode(
+        &[
+            "--out",
+            "runs",
+            "--quiet",
+            "--threads",
+            "2",
+            "train",
+            "--resume",
+            "runs/r",
+            "--steps",
+            "1000",
+        ],
+        cwd,
+    );
+    ok(&o, "resume at the same count");
+    assert!(
+        o.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+
     let o = smode(
         &["--quiet", "eval", "--run", "runs/r", "--episodes", "2"],
         cwd,
     );
     ok(&o, "eval");
     let out = String::from_utf8_lossy(&o.stdout);
-    assert!(out.contains("(last checkpoint, step 600)"), "{out}");
+    assert!(out.contains("(last checkpoint, step 1000)"), "{out}");
     let eval_dir = std::fs::read_dir(cwd.join("runs/r/eval"))
         .unwrap()
         .next()
@@ -834,7 +953,7 @@ fn checkpoints_and_eval_csv_record_the_kernel_families() {
     );
     assert_eq!(
         &vals[n - 3..],
-        &["600", &format!("other-family;{here}"), here],
+        &["1000", &format!("other-family;{here}"), here],
         "{text}"
     );
 }

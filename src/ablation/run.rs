@@ -45,13 +45,24 @@ fn result_fields(job: &Job) -> Option<HashMap<String, String>> {
 /// "unrecorded" for a checkpoint of an smode that did not record them, `None` without a sound
 /// checkpoint.
 pub fn trained_kernels(job: &Job) -> Option<String> {
-    let last = job.dir.join(CHECKPOINT_DIR).join("last.safetensors");
-    let meta = crate::checkpoint::verify(&last).ok()?;
     Some(
-        meta.get(crate::checkpoint::KERNELS_KEY)
+        last_meta(job)?
+            .get(crate::checkpoint::KERNELS_KEY)
             .cloned()
             .unwrap_or_else(|| "unrecorded".to_string()),
     )
+}
+
+/// The compute-thread counts that trained `job`'s run (`checkpoint::THREADS_KEY`, e.g. `2` or
+/// `2;1`); `None` without a sound checkpoint or where it does not record them.
+pub fn trained_threads(job: &Job) -> Option<String> {
+    last_meta(job)?.get(crate::checkpoint::THREADS_KEY).cloned()
+}
+
+/// The metadata of `job`'s last checkpoint, if it is sound.
+fn last_meta(job: &Job) -> Option<HashMap<String, String>> {
+    let last = job.dir.join(CHECKPOINT_DIR).join("last.safetensors");
+    crate::checkpoint::verify(&last).ok()
 }
 
 /// The finished run's result, if it has one evaluated over the job's episode count (a result

@@ -62,6 +62,25 @@ pub fn run(cli: &Cli, a: &AblateArgs) -> Result<()> {
     }
 }
 
+/// `smode train`'s warning for a run whose warm-up fills its budget, once for the grid (its runs
+/// train quietly): such policies are their initial weights, and their numbers mean nothing.
+fn warn_no_updates(jobs: &[ablation::Job]) {
+    let starved: Vec<&ablation::Job> = (jobs.iter())
+        .filter(|j| j.scenario.loop_config().warmup_steps >= j.scenario.steps)
+        .collect();
+    if let Some(j) = starved.first() {
+        let sc = &j.scenario;
+        eprintln!(
+            "smode: warning: {} of {} runs make no gradient update: the warm-up of {} steps fills the {}-step budget; raise --steps, or lower {}.warmup_steps in the set: of a grid file (--config)",
+            starved.len(),
+            jobs.len(),
+            sc.loop_config().warmup_steps,
+            sc.steps,
+            sc.algo()
+        );
+    }
+}
+
 /// The grid's `grid.yaml`, after the results it counts for (those without their own count)
 /// have been given its count, which the new file may change.
 fn write_grid_file(grid: &Grid) -> Result<()> {
@@ -87,6 +106,7 @@ fn run_local(cli: &Cli, grid: &Grid, jobs_n: usize) -> Result<()> {
     // A second grid process on this directory would retrain (and remove) the first one's runs.
     let _claim = smode::rundir::DirLock::acquire(out, "the grid")?;
     write_grid_file(grid)?;
+    warn_no_updates(jobs);
 
     let start = Instant::now();
     let mpc = mpc_baseline(cli, grid, jobs_n)?;
@@ -130,23 +150,28 @@ fn run_local(cli: &Cli, grid: &Grid, jobs_n: usize) -> Result<()> {
         )
     };
     println!(
-        "ablation {} on {env} ({} runs, {jobs_n} jobs) finished in {wall:.1}s -> {}{runs_line}",
+        "ablation {} on {env} ({} run{}, {jobs_n} job{}) finished in {wall:.1}s -> {}{runs_line}",
         what.as_str(),
         jobs.len(),
+        if jobs.len() == 1 { "" } else { "s" },
+        if jobs_n == 1 { "" } else { "s" },
         out.display()
     );
     Ok(())
 }
 
 /// A note for each of `jobs` that continues a checkpoint trained on other matrix kernels than
-/// this machine's, as `smode train --resume` prints for a run.
+/// this machine's, or with another thread count, as `smode train --resume` prints for a run.
 fn kernel_notes(jobs: &[ablation::Job]) {
     for job in jobs {
         let ablation::run::Start::Resume(step) = ablation::run::start_of(job) else {
             continue;
         };
-        let history = ablation::trained_kernels(job).filter(|k| k != "unrecorded");
-        if let Some(note) = super::kernel_note::on_resume(&job.dir, step, history.as_deref()) {
+        let kernels = ablation::trained_kernels(job).filter(|k| k != "unrecorded");
+        let threads = ablation::run::trained_threads(job);
+        let notes =
+            super::kernel_note::on_resume(&job.dir, step, kernels.as_deref(), threads.as_deref());
+        for note in notes {
             eprintln!("{note}");
         }
     }
@@ -206,6 +231,7 @@ fn run_cell(cli: &Cli, grid: &Grid, index: usize) -> Result<()> {
         ablation::run::Start::Trained => println!("cell {index}: trained; evaluating"),
         ablation::run::Start::Fresh => println!("cell {index}: starting in {}", job.dir.display()),
     }
+    warn_no_updates(std::slice::from_ref(job));
     let stop = super::signal::stop_on_signal(cli.quiet, "stopping the cell after this step")?;
     let r = ablation::run_job(job, Some(stop))?;
     println!(
@@ -255,6 +281,7 @@ fn submit(a: &AblateArgs, grid: &Grid) -> Result<()> {
         chdir: std::env::current_dir().context("cannot read the working directory")?,
     };
     let s = slurm::submit(grid, &cells, &how)?;
+    warn_no_updates(&grid.jobs);
     println!(
         "submitted {} of {} cells of {} as Slurm job {} ({}); follow with: squeue -j {}; collect with: {collect}",
         cells.len(),

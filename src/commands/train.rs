@@ -9,35 +9,7 @@ use smode::trainer::{self, TrainOptions};
 use crate::cli::{Cli, TrainArgs};
 
 pub fn run(cli: &Cli, a: &TrainArgs) -> Result<()> {
-    let mut overrides = Vec::new();
-    for kv in &a.set {
-        let Some((k, v)) = kv.split_once('=') else {
-            bail!("--set {kv}: expected KEY=VALUE, e.g. --set infadp.actor_lr=3e-4");
-        };
-        overrides.push((k.trim().to_string(), v.to_string()));
-    }
-    let mut flag = |k: &str, v: Option<String>| {
-        if let Some(v) = v {
-            overrides.push((k.to_string(), v));
-        }
-    };
-    flag("env", a.env.map(|k| k.to_string()));
-    flag("net", a.net.map(|k| k.to_string()));
-    flag("algo", a.algo.map(|k| k.to_string()));
-    flag("steps", a.steps.map(|s| s.to_string()));
-    // Quoted: the scenario resolves a level name against the final task and checks numbers there.
-    flag(
-        "noise.level",
-        a.noise
-            .as_ref()
-            .map(|v| format!("'{}'", v.replace('\'', "''"))),
-    );
-    flag("noise.kind", a.noise_kind.map(|k| k.to_string()));
-    flag("seed", cli.seed.map(|s| s.to_string()));
-    flag("num_envs", a.num_envs.map(|n| n.to_string()));
-    if a.steps == Some(0) {
-        bail!("--steps must be at least 1");
-    }
+    let overrides = overrides(cli, a)?;
     if let Some(dir) = &a.resume {
         return resume(cli, a, dir, &overrides);
     }
@@ -75,17 +47,53 @@ pub fn run(cli: &Cli, a: &TrainArgs) -> Result<()> {
         )
     })?;
     write_atomic(&dir.join(CONFIG_FILE), sc.to_yaml().as_bytes())?;
-    if !cli.quiet {
-        eprintln!(
-            "smode: training {} on {} with {algo} for {} steps -> {} (matrix kernels: {})",
-            sc.net,
-            sc.env,
-            sc.steps,
-            dir.display(),
-            smode::nets::kernels::matmul_kernels()
-        );
+    let announce = || {
+        if !cli.quiet {
+            eprintln!(
+                "smode: training {} on {} with {algo} for {} steps -> {} (matrix kernels: {})",
+                sc.net,
+                sc.env,
+                sc.steps,
+                dir.display(),
+                smode::nets::kernels::matmul_kernels()
+            );
+        }
+    };
+    run_training(cli, a, &sc, &dir, false, announce)
+}
+
+/// The scenario overrides the flags make: each `--set KEY=VALUE`, then the named flags.
+fn overrides(cli: &Cli, a: &TrainArgs) -> Result<Vec<(String, String)>> {
+    let mut overrides = Vec::new();
+    for kv in &a.set {
+        let Some((k, v)) = kv.split_once('=') else {
+            bail!("--set {kv}: expected KEY=VALUE, e.g. --set infadp.actor_lr=3e-4");
+        };
+        overrides.push((k.trim().to_string(), v.to_string()));
     }
-    run_training(cli, a, &sc, &dir, false)
+    let mut flag = |k: &str, v: Option<String>| {
+        if let Some(v) = v {
+            overrides.push((k.to_string(), v));
+        }
+    };
+    flag("env", a.env.map(|k| k.to_string()));
+    flag("net", a.net.map(|k| k.to_string()));
+    flag("algo", a.algo.map(|k| k.to_string()));
+    flag("steps", a.steps.map(|s| s.to_string()));
+    // Quoted: the scenario resolves a level name against the final task and checks numbers there.
+    flag(
+        "noise.level",
+        a.noise
+            .as_ref()
+            .map(|v| format!("'{}'", v.replace('\'', "''"))),
+    );
+    flag("noise.kind", a.noise_kind.map(|k| k.to_string()));
+    flag("seed", cli.seed.map(|s| s.to_string()));
+    flag("num_envs", a.num_envs.map(|n| n.to_string()));
+    if a.steps == Some(0) {
+        bail!("--steps must be at least 1");
+    }
+    Ok(overrides)
 }
 
 /// `--resume DIR`: the run's own config.yaml, with only the step budget allowed to change.
@@ -141,23 +149,36 @@ fn resume(cli: &Cli, a: &TrainArgs, dir: &Path, overrides: &[(String, String)]) 
         smode::Error::Config(msg) => anyhow::anyhow!("--resume: {msg}"),
         other => other.into(),
     })?;
-    // A warning, not a refusal: the run goes on correctly, only not as it would have there.
-    if let Some(note) = super::kernel_note::on_resume(dir, at.step, at.kernels.as_deref()) {
-        eprintln!("{note}");
-    }
-    if !cli.quiet {
-        eprintln!(
-            "smode: resuming {} on {} up to step {} in {}",
-            wanted.net,
-            wanted.env,
-            wanted.steps,
-            dir.display()
-        );
-    }
-    run_training(cli, a, &wanted, dir, true)
+    let announce = || {
+        // A warning, not a refusal: the run goes on correctly, only not as it would have there.
+        let (kernels, threads) = (at.kernels.as_deref(), at.threads.as_deref());
+        for note in super::kernel_note::on_resume(dir, at.step, kernels, threads) {
+            eprintln!("{note}");
+        }
+        if !cli.quiet {
+            eprintln!(
+                "smode: resuming {} on {} from step {} up to step {} in {}",
+                wanted.net,
+                wanted.env,
+                at.step,
+                wanted.steps,
+                dir.display()
+            );
+        }
+    };
+    run_training(cli, a, &wanted, dir, true, announce)
 }
 
-fn run_training(cli: &Cli, a: &TrainArgs, sc: &Scenario, dir: &Path, resume: bool) -> Result<()> {
+/// Train the run in `dir`; `announce` says what starts once every check of the run has passed,
+/// so a refused run prints only its error.
+fn run_training(
+    cli: &Cli,
+    a: &TrainArgs,
+    sc: &Scenario,
+    dir: &Path,
+    resume: bool,
+    announce: impl FnOnce(),
+) -> Result<()> {
     // First Ctrl-C / SIGTERM: finish the step, checkpoint, exit 130. A second one quits at once
     // (every file is written atomically, so that loses only the steps since the checkpoint).
     let stop =
@@ -170,8 +191,10 @@ fn run_training(cli: &Cli, a: &TrainArgs, sc: &Scenario, dir: &Path, resume: boo
     };
     // Two processes training one run would each overwrite the other's files.
     let _claim = smode::rundir::DirLock::acquire(dir, "training")?;
-    let outcome = trainer::train_with(sc, dir, &opts)
-        .with_context(|| format!("training run {}", dir.display()))?;
+    let context = || format!("training run {}", dir.display());
+    let trainer = trainer::prepare(sc, dir, &opts).with_context(context)?;
+    announce();
+    let outcome = trainer.run().with_context(context)?;
     println!(
         "run {}  steps {}  eval TAR {:.3}  fluctuation {:.5}  best TAR {:.3}  wall {:.1}s",
         dir.display(),

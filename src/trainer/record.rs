@@ -15,7 +15,7 @@ use crate::checkpoint::{self, Header};
 use crate::envs::NoisyEnv;
 use crate::metrics::{Evaluation, evaluate_with};
 use crate::nets::Actor;
-use crate::nets::kernels::matmul_kernels;
+use crate::nets::kernels::{compute_threads, matmul_kernels};
 use crate::params::{SEED_EVAL_ENV, SEED_EVAL_NOISE, sub_seed};
 use crate::rundir::{CHECKPOINT_DIR, PROGRESS_FILE, write_atomic};
 use crate::scenario::Scenario;
@@ -242,6 +242,8 @@ pub struct Recorder {
     /// The checkpoints' [`checkpoint::KERNELS_KEY`] entry: this process's family, after those
     /// of the run's earlier processes when it was resumed.
     kernels: String,
+    /// The checkpoints' [`checkpoint::THREADS_KEY`] entry, likewise.
+    threads: String,
     start: Instant,
     best_tar: f64,
     last_tar: f64,
@@ -262,6 +264,7 @@ impl Recorder {
             ckpt_dir: dir.join(CHECKPOINT_DIR),
             header,
             kernels: matmul_kernels().to_string(),
+            threads: compute_threads().to_string(),
             start: Instant::now(),
             best_tar: f64::NEG_INFINITY,
             last_tar: f64::NAN,
@@ -278,18 +281,20 @@ impl Recorder {
     }
 
     /// Continue an interrupted run: its rows up to `step`, its best TAR, its clock, and the
-    /// kernel families that trained it (`kernels`, its checkpoint's entry).
-    /// `due` as [`ProgressLog::resume`].
+    /// kernel families and thread counts that trained it (`trained_on`: its checkpoint's
+    /// entries). `due` as [`ProgressLog::resume`].
     pub fn resume(
         &mut self,
         step: u64,
         due: EvalsDue,
         best_tar: f64,
         wall_s: f64,
-        kernels: Option<&str>,
+        trained_on: (Option<&str>, Option<&str>),
     ) -> Result<()> {
         self.log.resume(step, due)?;
+        let (kernels, threads) = trained_on;
         self.kernels = checkpoint::kernel_history(kernels, matmul_kernels());
+        self.threads = checkpoint::kernel_history(threads, &compute_threads().to_string());
         self.best_tar = best_tar;
         self.start = Instant::now()
             .checked_sub(Duration::from_secs_f64(wall_s.max(0.0)))
@@ -316,7 +321,10 @@ impl Recorder {
 
     /// The metadata every checkpoint of the run carries beside its header.
     fn meta(&self) -> HashMap<String, String> {
-        HashMap::from([(checkpoint::KERNELS_KEY.to_string(), self.kernels.clone())])
+        HashMap::from([
+            (checkpoint::KERNELS_KEY.to_string(), self.kernels.clone()),
+            (checkpoint::THREADS_KEY.to_string(), self.threads.clone()),
+        ])
     }
 
     pub fn checkpoint_dir(&self) -> &Path {

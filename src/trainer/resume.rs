@@ -11,7 +11,7 @@ use serde_json::Value;
 
 use crate::algos::replay::ReplayMeta;
 use crate::algos::saved::RngState;
-use crate::checkpoint::{self, Header, KERNELS_KEY};
+use crate::checkpoint::{self, Header, KERNELS_KEY, THREADS_KEY};
 use crate::rundir::CHECKPOINT_DIR;
 use crate::{Error, Result};
 
@@ -51,19 +51,22 @@ pub struct ResumeState {
 /// An interrupted run's `last.safetensors`: every tensor and the loop's state.
 pub struct ResumePoint {
     pub path: PathBuf,
-    /// Its [`KERNELS_KEY`] entry (`None`: written before smode recorded it).
+    /// Its [`KERNELS_KEY`] and [`THREADS_KEY`] entries (`None`: written before smode recorded
+    /// them).
     pub kernels: Option<String>,
+    pub threads: Option<String>,
     pub tensors: HashMap<String, Tensor>,
     pub state: ResumeState,
 }
 
 /// Where an interrupted run stands: the step its last checkpoint holds, and the matrix-kernel
-/// families that trained it up to there (`None` for a checkpoint written before smode recorded
-/// them).
+/// families and thread counts that trained it up to there (`None` for a checkpoint written
+/// before smode recorded them).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Continuation {
     pub step: u64,
     pub kernels: Option<String>,
+    pub threads: Option<String>,
 }
 
 /// Where the run in `dir` continues from, checked without loading its tensors: its last
@@ -87,6 +90,7 @@ pub fn continuable(dir: &Path, steps: u64) -> Result<Continuation> {
     Ok(Continuation {
         step: at,
         kernels: meta.get(KERNELS_KEY).cloned(),
+        threads: meta.get(THREADS_KEY).cloned(),
     })
 }
 
@@ -118,6 +122,7 @@ pub fn read(dir: &Path, header: &Header, steps: u64) -> Result<ResumePoint> {
     Ok(ResumePoint {
         path: path.clone(),
         kernels: loaded.meta.get(KERNELS_KEY).cloned(),
+        threads: loaded.meta.get(THREADS_KEY).cloned(),
         tensors: loaded.tensors,
         state,
     })
