@@ -5,6 +5,8 @@
 use std::path::Path;
 use std::process::Command;
 
+mod common;
+
 fn smode(args: &[&str], cwd: &Path) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_smode"))
         .args(args)
@@ -679,7 +681,7 @@ fn sigint_keeps_finished_runs_and_the_same_command_continues() {
 #[test]
 #[ignore = "slow tier: a 15k-step LQR run stopped and finished twice, ~1 min"]
 fn a_grid_run_continued_on_other_kernels_says_so() {
-    use ::smode::checkpoint::{self, Header, KERNELS_KEY};
+    use ::smode::checkpoint::{self, KERNELS_KEY};
     use std::time::{Duration, Instant};
     let tmp = tempfile::tempdir().unwrap();
     let args = [
@@ -732,20 +734,8 @@ fn a_grid_run_continued_on_other_kernels_says_so() {
 
     // As if trained elsewhere up to here: a family this machine does not have.
     let last = run.join("checkpoints/last.safetensors");
-    let loaded = checkpoint::load(&last).unwrap();
-    let m = &loaded.meta;
-    let header = Header {
-        env: m["env"].clone(),
-        net: m["net"].clone(),
-        algo: m["algo"].clone(),
-        obs_dim: m["obs_dim"].parse().unwrap(),
-        act_dim: m["act_dim"].parse().unwrap(),
-        step: m["step"].parse().unwrap(),
-    };
-    let step = header.step;
-    let mut extra = m.clone();
-    extra.insert(KERNELS_KEY.into(), "other-family".into());
-    checkpoint::save_with_meta(&last, &header, &loaded.tensors, &extra).unwrap();
+    let step = checkpoint::verify(&last).unwrap()["step"].clone();
+    common::set_checkpoint_entry(&last, KERNELS_KEY, "other-family");
     // The same grid twice over: one continued by its cell, one by the whole grid.
     let st = Command::new("cp")
         .args(["-a", "a", "b"])

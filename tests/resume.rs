@@ -835,7 +835,7 @@ fn physics_faults_are_counted_by_the_training_envs() {
 /// checkpoint's step and families.
 #[test]
 fn checkpoints_and_eval_csv_record_the_kernel_families() {
-    use ::smode::checkpoint::{self, Header, KERNELS_KEY};
+    use ::smode::checkpoint::{self, KERNELS_KEY};
     let here = ::smode::nets::kernels::matmul_kernels();
     let tmp = tempfile::tempdir().unwrap();
     let cwd = tmp.path();
@@ -846,20 +846,7 @@ fn checkpoints_and_eval_csv_record_the_kernel_families() {
     assert_eq!(entry("best.safetensors"), here);
 
     // The same run as if trained elsewhere up to here: a family this machine does not have.
-    let last = ckpt.join("last.safetensors");
-    let loaded = checkpoint::load(&last).unwrap();
-    let m = &loaded.meta;
-    let header = Header {
-        env: m["env"].clone(),
-        net: m["net"].clone(),
-        algo: m["algo"].clone(),
-        obs_dim: m["obs_dim"].parse().unwrap(),
-        act_dim: m["act_dim"].parse().unwrap(),
-        step: m["step"].parse().unwrap(),
-    };
-    let mut extra = m.clone();
-    extra.insert(KERNELS_KEY.into(), "other-family".into());
-    checkpoint::save_with_meta(&last, &header, &loaded.tensors, &extra).unwrap();
+    common::set_checkpoint_entry(&ckpt.join("last.safetensors"), KERNELS_KEY, "other-family");
     let o = smode(
         &[
             "--out", "runs", "--quiet", "train", "--resume", "runs/r", "--steps", "600",

@@ -155,3 +155,22 @@ pub fn smode(args: &[&str], cwd: &std::path::Path) -> std::process::Output {
         .output()
         .expect("run smode")
 }
+
+/// Rewrite one metadata entry of the checkpoint at `path`, tensors and the rest as they were
+/// (the checksum written anew): a run "trained elsewhere" for the tests of what a resume notes.
+pub fn set_checkpoint_entry(path: &std::path::Path, key: &str, value: &str) {
+    use smode::checkpoint::{self, Header};
+    let loaded = checkpoint::load(path).unwrap();
+    let m = &loaded.meta;
+    let header = Header {
+        env: m["env"].clone(),
+        net: m["net"].clone(),
+        algo: m["algo"].clone(),
+        obs_dim: m["obs_dim"].parse().unwrap(),
+        act_dim: m["act_dim"].parse().unwrap(),
+        step: m["step"].parse().unwrap(),
+    };
+    let mut extra = m.clone();
+    extra.insert(key.into(), value.into());
+    checkpoint::save_with_meta(path, &header, &loaded.tensors, &extra).unwrap();
+}
