@@ -1,0 +1,21 @@
+#!/bin/bash
+# Fig. 2's sine curve at std 0.2236 (the text's "variance 0.05" read literally) under both loop
+# charges (λ_L = λ_M = 10, both nets alike): vehicle-sine, seeds 0-4, 200k steps; two runs at a
+# time (a queue); then smode eval (20 episodes) with and without noise.
+B=/work/exp/bin/smode-0b4bc8a
+cd /work/exp/sine37cv
+one() { # net seed
+  local n=$1 s=$2 name=$1-s$2
+  [ -f $name/eval/gaussian-0.2236/eval.csv ] && return
+  rm -rf $name
+  local t0=$(date +%s)
+  $B --quiet train --env vehicle-sine --net $n --seed $s --noise 0.2236 --name $name --out . \
+     --set infadp.loop_noise_penalty=10 --set infadp.loop_motion_penalty=10 > train-$name.log 2>&1
+  echo "$name train $(( $(date +%s) - t0 )) s, ended $(date -u +%T)" >> times.txt
+  $B --quiet eval --run $name --episodes 20 > eval-$name.log 2>&1
+  $B --quiet eval --run $name --episodes 20 --noise 0 > eval0-$name.log 2>&1
+}
+export -f one; export B
+printf "%s\n" "smode 0" "smode 1" "smode 2" "smode 3" "smode 4" "mlp 0" "mlp 1" "mlp 2" "mlp 3" "mlp 4" \
+  | xargs -P 2 -L 1 bash -c 'one $0 $1'
+echo done >> times.txt
