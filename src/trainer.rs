@@ -342,7 +342,7 @@ impl<'a> Trainer<'a> {
     /// as the checkpoint says (bit for bit), so a missing or damaged one is an error.
     fn restore_replay(&mut self, meta: &ReplayMeta) -> Result<()> {
         let file = self.rec.checkpoint_dir().join(replay_file(self.step));
-        let fix = "restore the file from a copy, or train the run again without --resume";
+        let fix = "restore the file from a copy; without it the run can only be trained again from its start (smode train without --resume; a grid's run: remove its directory)";
         let saved = checkpoint::load(&file).map_err(|e| match e {
             Error::Read { source, .. } if source.kind() == std::io::ErrorKind::NotFound => {
                 Error::Checkpoint {

@@ -679,7 +679,7 @@ fn sigint_keeps_finished_runs_and_the_same_command_continues() {
 /// A grid run continued from a checkpoint that other matrix kernels trained says so, as
 /// `smode train --resume` does, whether one cell continues (`--cell`) or the whole grid.
 #[test]
-#[ignore = "slow tier: a 15k-step LQR run stopped and finished twice, ~1 min"]
+#[ignore = "slow tier: a 15k-step LQR run stopped and finished twice, 1-2 min"]
 fn a_grid_run_continued_on_other_kernels_says_so() {
     use ::smode::checkpoint::{self, KERNELS_KEY};
     use std::time::{Duration, Instant};
@@ -773,7 +773,8 @@ fn a_grid_run_continued_on_other_kernels_says_so() {
 }
 
 /// A grid whose warm-up fills its budget trains policies that never got an update: `smode
-/// train`'s warning, once for the grid; a grid that updates gets none.
+/// train`'s warning, once for the grid (not under --quiet, as for train); a grid that updates
+/// gets none.
 #[test]
 fn a_grid_without_updates_is_warned_of() {
     let tmp = tempfile::tempdir().unwrap();
@@ -786,7 +787,6 @@ fn a_grid_without_updates_is_warned_of() {
         .unwrap();
         let o = smode(
             &[
-                "--quiet",
                 "--out",
                 &format!("g{steps}"),
                 "ablate",
@@ -810,7 +810,7 @@ fn a_grid_without_updates_is_warned_of() {
         err
     };
     let err = grid("300", "1000");
-    assert_eq!(err.lines().count(), 1, "{err}");
+    assert_eq!(err.matches("no gradient update").count(), 1, "{err}");
     assert!(
         err.contains("2 of 2 runs make no gradient update: the warm-up of 1000 steps fills the 300-step budget"),
         "{err}"

@@ -587,7 +587,7 @@ fn a_missing_or_damaged_replay_buffer_is_named() {
         assert_eq!(o.status.code(), Some(2), "{err}");
         assert_eq!(err.lines().count(), 1, "{err}");
         assert!(
-            err.contains(needle) && err.contains("or train the run again without --resume"),
+            err.contains(needle) && err.contains("restore the file from a copy"),
             "{err}"
         );
         assert!(files() == before, "a refused resume changed the run");

@@ -56,15 +56,18 @@ pub fn run(cli: &Cli, a: &AblateArgs) -> Result<()> {
         return run_cell(cli, &grid, i);
     }
     match a.launcher {
-        Some(Launcher::Slurm) => submit(a, &grid),
+        Some(Launcher::Slurm) => submit(cli, a, &grid),
         None if slurm::was_submitted(&grid.out) => collect(&grid),
         Some(Launcher::Local) | None => run_local(cli, &grid, jobs_n),
     }
 }
 
 /// `smode train`'s warning for a run whose warm-up fills its budget, once for the grid (its runs
-/// train quietly): such policies are their initial weights, and their numbers mean nothing.
-fn warn_no_updates(jobs: &[ablation::Job]) {
+/// train quietly), and like it silenced by `--quiet`: such policies are their initial weights, and their numbers mean nothing.
+fn warn_no_updates(cli: &Cli, jobs: &[ablation::Job]) {
+    if cli.quiet {
+        return;
+    }
     let starved: Vec<&ablation::Job> = (jobs.iter())
         .filter(|j| j.scenario.loop_config().warmup_steps >= j.scenario.steps)
         .collect();
@@ -106,7 +109,6 @@ fn run_local(cli: &Cli, grid: &Grid, jobs_n: usize) -> Result<()> {
     // A second grid process on this directory would retrain (and remove) the first one's runs.
     let _claim = smode::rundir::DirLock::acquire(out, "the grid")?;
     write_grid_file(grid)?;
-    warn_no_updates(jobs);
 
     let start = Instant::now();
     let mpc = mpc_baseline(cli, grid, jobs_n)?;
@@ -125,6 +127,7 @@ fn run_local(cli: &Cli, grid: &Grid, jobs_n: usize) -> Result<()> {
             .expect("lock")
             .set(done as u64, None, &format!("{done}/{total} runs"));
     };
+    warn_no_updates(cli, jobs);
     let results = match ablation::run_all(jobs, jobs_n, Some(stop), out, &tick) {
         Ok(r) => r,
         Err(e) => {
@@ -231,7 +234,7 @@ fn run_cell(cli: &Cli, grid: &Grid, index: usize) -> Result<()> {
         ablation::run::Start::Trained => println!("cell {index}: trained; evaluating"),
         ablation::run::Start::Fresh => println!("cell {index}: starting in {}", job.dir.display()),
     }
-    warn_no_updates(std::slice::from_ref(job));
+    warn_no_updates(cli, std::slice::from_ref(job));
     let stop = super::signal::stop_on_signal(cli.quiet, "stopping the cell after this step")?;
     let r = ablation::run_job(job, Some(stop))?;
     println!(
@@ -247,7 +250,7 @@ fn run_cell(cli: &Cli, grid: &Grid, index: usize) -> Result<()> {
 }
 
 /// `--launcher slurm`: submit the cells that are neither finished nor queued.
-fn submit(a: &AblateArgs, grid: &Grid) -> Result<()> {
+fn submit(cli: &Cli, a: &AblateArgs, grid: &Grid) -> Result<()> {
     slurm::sbatch_available()?;
     let max_parallel = a.max_parallel.unwrap_or(16);
     if max_parallel == 0 {
@@ -281,7 +284,7 @@ fn submit(a: &AblateArgs, grid: &Grid) -> Result<()> {
         chdir: std::env::current_dir().context("cannot read the working directory")?,
     };
     let s = slurm::submit(grid, &cells, &how)?;
-    warn_no_updates(&grid.jobs);
+    warn_no_updates(cli, &grid.jobs);
     println!(
         "submitted {} of {} cells of {} as Slurm job {} ({}); follow with: squeue -j {}; collect with: {collect}",
         cells.len(),

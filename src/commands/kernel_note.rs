@@ -31,8 +31,11 @@ pub fn on_resume(
             dir.display()
         )),
     }
+    // On the plain kernels (SMODE_PLAIN_KERNELS=1) no sum is split by thread, so the count
+    // changes no number.
     let now = smode::nets::kernels::compute_threads().to_string();
-    if let Some(t) = last(threads).filter(|t| *t != now) {
+    let fused = smode::nets::kernels::fused_enabled();
+    if let Some(t) = last(threads).filter(|t| *t != now && fused) {
         notes.push(format!(
             "smode: note: {} was trained up to step {step} with {t} compute threads and continues with {now}, so it will not match a run trained at one count bit for bit; pass --threads {t} to keep it (docs/reliability.md)",
             dir.display()
