@@ -3,6 +3,7 @@ config.yaml, progress.csv, eval/gaussian-<level>/eval.csv and eval/gaussian-0/ev
 fluctuation traces cut to the columns table.py reads (episode, t, action_0, action_1, state_4; the full traces are 4–5 MB a run).
 
 Usage: python3 copy.py <dir holding mlp-s<seed>, smode-s<seed>> <dest> <seeds> [level, default 0.05]
+(<seeds>: 5 for seeds 0-4, 5-9, or 0,3)
 """
 import csv
 import os
@@ -11,6 +12,15 @@ import sys
 
 KEEP = ["episode", "t", "action_0", "action_1", "state_4"]
 
+
+def seed_list(arg):
+    """`5` is seeds 0-4; `5-9` is seeds 5 to 9; `0,3` is seeds 0 and 3."""
+    if "-" in arg:
+        a, b = arg.split("-")
+        return list(range(int(a), int(b) + 1))
+    if "," in arg:
+        return [int(x) for x in arg.split(",")]
+    return list(range(int(arg)))
 
 def lite(src, dst):
     os.makedirs(os.path.dirname(dst), exist_ok=True)
@@ -22,9 +32,9 @@ def lite(src, dst):
 
 
 def main():
-    runs, dest, seeds = sys.argv[1], sys.argv[2], int(sys.argv[3])
+    runs, dest, seeds = sys.argv[1], sys.argv[2], seed_list(sys.argv[3])
     level = "gaussian-" + (sys.argv[4] if len(sys.argv) > 4 else "0.05")
-    for s in range(seeds):
+    for s in seeds:
         for net in ["mlp", "smode"]:
             src, dst = f"{runs}/{net}-s{s}", f"{dest}/{net}-s{s}"
             for leg in [level, "gaussian-0"]:

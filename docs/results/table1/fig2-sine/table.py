@@ -10,12 +10,22 @@ at noise 0.05, a lower fluctuation for SmODE and "smaller variations in lateral 
 lateral velocity v (state_4, m/s) is read two ways per episode: its RMS, and the mean |v_t − v_{t−1}|, each averaged
 over episodes.
 
-Usage: python3 table.py <dir> <seeds> [level]
+Usage: python3 table.py <dir> <seeds> [level]   (<seeds>: 5 for seeds 0-4, 5-9, or 0,3)
 """
 import csv
 import math
 import sys
 from collections import defaultdict
+
+
+def seed_list(arg):
+    """`5` is seeds 0-4; `5-9` is seeds 5 to 9; `0,3` is seeds 0 and 3."""
+    if "-" in arg:
+        a, b = arg.split("-")
+        return list(range(int(a), int(b) + 1))
+    if "," in arg:
+        return [int(x) for x in arg.split(",")]
+    return list(range(int(arg)))
 
 
 def eval_row(path):
@@ -36,12 +46,12 @@ def lateral(path):
 
 
 def main():
-    root, seeds = sys.argv[1], int(sys.argv[2])
+    root, seeds = sys.argv[1], seed_list(sys.argv[2])
     lvl = "gaussian-" + (sys.argv[3] if len(sys.argv) > 3 else "0.05")
     print("| seed | MLP TAR / fluct | SmODE TAR / fluct | SmODE ÷ MLP fluct | fluct without noise: MLP / SmODE | SmODE τ L1 / stateless TAR | lateral v RMS: MLP / SmODE / MPC | mean \\|Δv\\|: MLP / SmODE / MPC |")
     print("|---|---|---|---|---|---|---|---|")
     acc = defaultdict(list)
-    for s in range(seeds):
+    for s in seeds:
         m = eval_row(f"{root}/mlp-s{s}/eval/{lvl}/eval.csv")
         o = eval_row(f"{root}/smode-s{s}/eval/{lvl}/eval.csv")
         m0 = eval_row(f"{root}/mlp-s{s}/eval/gaussian-0/eval.csv")
