@@ -2,7 +2,7 @@
 //!   action_latency_us <net> <median>     batch-1 forward with carried state (a rollout step)
 //!   fwd_bwd_ms <net> <median>            batch-256 forward + backward of mean(output) + penalty
 //! Run: cargo bench --bench nets   (SMODE_BENCH_NETS=smode,mlp picks nets; SMODE_PLAIN_KERNELS=1
-//! runs the plain candle ops instead of the fused kernels, for a before/after in one session)
+//! runs the plain candle ops instead of the fused kernels, for a before/after in one invocation)
 
 use std::time::Instant;
 

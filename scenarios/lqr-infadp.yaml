@@ -25,7 +25,7 @@ infadp:
   batch_size: 256       # 64 in Table 8; 256 halves the run-to-run spread on LQR (docs/results/lqr.md)
   # 20k, not GOPS' 100k: early policies of LipsNet, LTC and SmODE leave the box and reach the
   # ±20 state bound; with 100k those transitions stay in the buffer for most of the run, the critic
-  # fits targets of order 1e3 (loss ~1e6) and the actors drift (docs/results/lqr.md, session 3).
+  # fits targets of order 1e3 (loss ~1e6) and the actors drift (docs/results/lqr.md).
   buffer_size: 20000
   warmup_steps: 1000
   env_steps_per_update: 8

@@ -1,4 +1,4 @@
-# Issue #21: the smoothing methods (docs/algorithms.md, "Smoothing methods") on GOPS' LQR, at
+# The smoothing methods (docs/algorithms.md, "Smoothing methods") on GOPS' LQR, at
 # the Fig. 3 grid's uniform noise levels and budget, INFADP, beside MPC.
 #   smode ablate --env lqr --what smoothing --jobs 2
 env: lqr

@@ -1,4 +1,4 @@
-# Issue #21: the smoothing methods (docs/algorithms.md, "Smoothing methods") on a MuJoCo task,
+# The smoothing methods (docs/algorithms.md, "Smoothing methods") on a MuJoCo task,
 # DSAC-T with the task's paper settings, at the task's two noise levels (docs/envs.md). It takes
 # --env: `smode ablate --env walker2d --what smoothing --launcher slurm` (1M steps per run,
 # 100 runs: a cluster's job, docs/cluster.md).

@@ -1,4 +1,4 @@
-# Issue #21: every way to smooth a policy, side by side, on the double lane change. The MLP
+# Every way to smooth a policy, side by side, on the double lane change. The MLP
 # plain, with CAPS (two weights), with Grad-CAPS, with the action low-pass filter inside the task (two β, the
 # previous filtered action in the observation), with the observation filter inside it and with
 # INFADP's loop noise penalty (at the noisy levels), LipsNet, LipsNet++ and SmODE, and the MLP and SmODE with both loop charges (at the noisy levels), each trained with

@@ -1,4 +1,4 @@
-# Paper App. E, Table 7: MLP, SmODE, LipsNet and LTC actors trained with TD3 on Walker2d and Ant
+# Paper App. D, Table 7: MLP, SmODE, LipsNet and LTC actors trained with TD3 on Walker2d and Ant
 # under Gaussian observation noise 0.05 and 0.1 (the two tasks' level1 and level2), five seeds.
 # `smode ablate --what td3` reads this grid (built in); each arm (`<task>-<net>`) starts from its
 # task's built-in scenario with `algo: td3` and `net` set (TD3's own settings: src/algos/td3.rs,

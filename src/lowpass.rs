@@ -1,5 +1,5 @@
 //! First-order low-pass filters around a policy, the "just filter it" baselines that smoothing
-//! methods are measured against (issue #21): y_t = β·y_{t−1} + (1 − β)·x_t, the discrete
+//! methods are measured against (docs/algorithms.md): y_t = β·y_{t−1} + (1 − β)·x_t, the discrete
 //! exponential moving average, i.e. a first-order low-pass with time constant −1/ln β steps.
 //!
 //! - the action filter smooths the policy's output before the task sees it,

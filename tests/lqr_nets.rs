@@ -1,4 +1,4 @@
-//! Issue 3, test 6: on LQR with INFADP, LipsNet, LTC and SmODE each train to a TAR within 5% of
+//! On LQR with INFADP, LipsNet, LTC and SmODE each train to a TAR within 5% of
 //! the Riccati optimum without noise, with the built-in scenario (`smode train --env lqr --net
 //! <net>`, 160k environment steps). The MLP's 2% check is in tests/cli.rs, which also checks the
 //! `optimal_return` column against an independent Riccati recursion; this file reads that column.

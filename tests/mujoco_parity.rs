@@ -253,7 +253,7 @@ fn random_action_smoke_all_tasks_with_noise() {
     let cfg = smode::scenario::EnvConfig::default();
     let start = std::time::Instant::now();
     for &task in <smode::envs::EnvKind as smode::kind::Kind>::all() {
-        // Each task's stronger default level (issue #4, acceptance item 3).
+        // Each task's stronger default level (docs/envs.md).
         let mut spec = NoiseSpec {
             kind: NoiseKind::Gaussian,
             ..NoiseSpec::default()

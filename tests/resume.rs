@@ -1,6 +1,6 @@
-//! Runs that survive (issue #9): SIGKILL then `--resume` continues bit for bit, SIGINT writes a
-//! checkpoint and says how to resume, resume refuses changed settings; and reproducibility
-//! (issue #5): the same seed gives the same progress.csv, also with several environments.
+//! Runs that survive: SIGKILL then `--resume` continues bit for bit, SIGINT writes a
+//! checkpoint and says how to resume, resume refuses changed settings; and reproducibility:
+//! the same seed gives the same progress.csv, also with several environments.
 
 mod common;
 use common::smode;
@@ -718,7 +718,7 @@ fn resume_keeps_a_progress_csv_without_the_stateless_columns() {
     assert!(lines[3].starts_with("600,"), "{after}");
 }
 
-/// Issue #5, item 4: the same seed reproduces the first 10k steps of progress.csv (one thread)
+/// The same seed reproduces the first 10k steps of progress.csv (one thread)
 /// on Walker2d with DSAC-T: updates start at step 1000 so most of the 10k steps train.
 #[test]
 #[ignore = "slow tier: two 10k-step Walker2d DSAC-T trainings, ~1.5 min"]

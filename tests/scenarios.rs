@@ -1,4 +1,4 @@
-//! The scenarios in `scenarios/` (issue #5): every task's built-in scenario loads and validates,
+//! The scenarios in `scenarios/`: every task's built-in scenario loads and validates,
 //! the MuJoCo ones carry the paper's App. E settings (Table 10 for DSAC-T, Table 11 per task), and
 //! every YAML file in the directory is either a built-in, an ablation grid that plans, or a
 //! scenario that loads on its own.

@@ -1,4 +1,4 @@
-//! The smoothing methods end to end (issue #21): CAPS, Grad-CAPS, the training-mode action and
+//! The smoothing methods end to end: CAPS, Grad-CAPS, the training-mode action and
 //! observation filters and LipsNet++ train and evaluate with `smode train` / `smode eval` on
 //! LQR, vehicle-dlc and Walker2d under every algorithm that task runs, with their progress.csv
 //! columns, and the deployment-only filters evaluate on each task; bad settings are one line,

@@ -77,7 +77,7 @@ pub(super) fn smoothing_arms() -> Vec<Arm> {
 }
 
 /// A net trained with both of INFADP's loop charges at CAPS' weight, λ_L = λ_M = 1 (the
-/// protocol of docs/results/smode-readings.md, plan 20): the same training for the MLP and for
+/// protocol of docs/results/smode-readings.md, the loop charges): the same training for the MLP and for
 /// SmODE, so the pair compares the nets under it. λ_L needs noise, so the arm does too.
 fn loop_motion(name: &str, net: &str) -> Arm {
     Arm {

@@ -30,9 +30,9 @@ pub enum What {
     /// Paper §4.3, Table 3: the four networks on every MuJoCo task, DSAC-T, each task's two
     /// noise levels.
     Table3,
-    /// Paper App. E, Table 7: the four networks with TD3 on Walker2d and Ant.
+    /// Paper App. D, Table 7: the four networks with TD3 on Walker2d and Ant.
     Td3,
-    /// Issue #21: every way to smooth a policy on one task under one protocol: the MLP plain,
+    /// Every way to smooth a policy on one task under one protocol: the MLP plain,
     /// with CAPS and with training-mode action and observation filters, LipsNet, LipsNet++ and
     /// SmODE.
     Smoothing,
@@ -103,7 +103,7 @@ impl What {
             (EnvKind::Vehicle(RefPath::DoubleLaneChange), What::Nets) => {
                 file!("table1-vehicle.yaml")
             }
-            // Issue #21: the smoothing methods side by side; LQR and the vehicle have their own
+            // The smoothing methods side by side; LQR and the vehicle have their own
             // grids (levels, budgets), the MuJoCo tasks share one that takes `--env`.
             (EnvKind::Vehicle(RefPath::DoubleLaneChange), What::Smoothing) => {
                 file!("smoothing-vehicle.yaml")

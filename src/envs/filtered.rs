@@ -1,5 +1,5 @@
-//! The action low-pass filter as part of the task the agent learns in (issue #21's training
-//! mode; [`crate::lowpass`] has the deployment-only filter): the task receives
+//! The action low-pass filter as part of the task the agent learns in (the smoothing methods'
+//! training mode; [`crate::lowpass`] has the deployment-only filter): the task receives
 //!
 //!   ā_t = β·ā_{t−1} + (1 − β)·clip(a_t),   ā_0 = clip(a_0)
 //!

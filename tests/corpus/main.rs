@@ -1,4 +1,4 @@
-//! The bad-input corpus (issue 9): every subcommand and the global flags, fed malformed,
+//! The bad-input corpus: every subcommand and the global flags, fed malformed,
 //! truncated, mistyped, out-of-range, missing, misplaced or corrupted input. Each case must end
 //! with exit status 2, exactly one line on stderr that names the problem, no panic, and no file
 //! created, removed or changed under the working directory (so a rejected `train` makes no run
