@@ -1,5 +1,7 @@
 #!/usr/bin/env python3
-"""Filter diagnostics of a run's checkpoints along training (docs/results/mujoco.md, session 18):
+# The run directories under docs/results/mujoco are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/mujoco docs/results/mujoco
+"""Filter diagnostics of a run's checkpoints along training (docs/results/mujoco.md):
 one `smode eval --noise 0 --episodes 10` per 10k-step checkpoint, each eval.csv kept as
 DIR/<step>/eval.csv. Prints step, carried and stateless TAR and fluctuation, and every ODE
 layer's retention r per environment step with its time constant τ in steps.

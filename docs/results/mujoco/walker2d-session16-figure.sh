@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
-# How walker2d-smode-lambda.png was drawn (docs/results/mujoco.md, session 16): copies of the
+# The run directories under docs/results/mujoco are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/mujoco docs/results/mujoco
+# How walker2d-smode-lambda.png was drawn (docs/results/mujoco.md): copies of the
 # four runs' progress.csv under readable names, then one `smode plot` overlay. W: the directory holding runs/ (default: the repository root); run from the root.
 set -euo pipefail
 W="$(cd "${W:-.}" && pwd)"; D="$PWD/docs/results/mujoco"; smode="$PWD/${SMODE:-target/release/smode}"

@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
-# How walker2d-smode-lam1e-3-2seeds.png was drawn (docs/results/mujoco.md, session 17): copies of
+# The run directories under docs/results/mujoco are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/mujoco docs/results/mujoco
+# How walker2d-smode-lam1e-3-2seeds.png was drawn (docs/results/mujoco.md): copies of
 # the seed-1 runs' progress.csv and config under docs/results/mujoco/, then one `smode plot`
-# overlay of the four λ = 1e-3 runs (seed 0 from session 16's committed CSVs, seed 1 from
-# this session), carried-state columns only. W: the directory holding runs/ (default: the
+# overlay of the four λ = 1e-3 runs (seed 0 from the committed CSVs, seed 1 from
+# the resumed run), carried-state columns only. W: the directory holding runs/ (default: the
 # repository root); run from the root.
 set -euo pipefail
 W="$(cd "${W:-.}" && pwd)"; D="$PWD/docs/results/mujoco"; smode="$PWD/${SMODE:-target/release/smode}"

@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
-# How the session-19 files of docs/results/mujoco.md were made: copies of the seed-1 λ = 1e-3
-# runs' progress.csv and config (resumed from 260k, session 18; the CSVs now run to 300k), of the eval.csv/episodes.csv of
+# The run directories under docs/results/mujoco are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/mujoco docs/results/mujoco
+# How these Walker2d files of docs/results/mujoco.md were made: copies of the seed-1 λ = 1e-3
+# runs' progress.csv and config (resumed from 260k; the CSVs now run to 300k), of the eval.csv/episodes.csv of
 # every checkpoint's `smode eval --noise 0|0.1 --episodes 10` (kept by the run's watcher as
 # $W/evals/<run>/<step>/), then two `smode plot` figures: the four λ = 1e-3 runs carried-only
-# (seed 0 from session 16's committed CSVs), and seed 1's two runs with their stateless curves.
+# (seed 0 from the committed CSVs), and seed 1's two runs with their stateless curves.
 # (noise 0 and, from 220k, noise 0.1). SMODE: the binary (default target/release/smode).
 # W: the directory holding runs/ and evals/ (default: the repository root); run from the root.
 set -euo pipefail

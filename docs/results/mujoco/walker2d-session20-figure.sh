@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# How the session-20 files of docs/results/mujoco.md were made: copies of seed 0's λ = 1e-3 runs'
-# progress.csv and config (rerun from step 0 in one go to 300k; session 16's 180k files stay as
+# The run directories under docs/results/mujoco are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/mujoco docs/results/mujoco
+# How these Walker2d files of docs/results/mujoco.md were made: copies of seed 0's λ = 1e-3 runs'
+# progress.csv and config (rerun from step 0 in one go to 300k; the 180k files stay as
 # *-s0-partial.csv), of the eval.csv/episodes.csv of every 20k checkpoint's `smode eval --noise
 # 0|0.1 --episodes 10` (kept by walker2d-watch-evals.sh as $W/evals/<run>/<step>[-noise0.1]/),
 # then two `smode plot` figures: the four λ = 1e-3 runs to 300k, carried only, and seed 0's two

@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
-# How the session-21 files of docs/results/mujoco.md were made: copies of the progress.csv and
+# The run directories under docs/results/mujoco are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/mujoco docs/results/mujoco
+# How these Walker2d files of docs/results/mujoco.md were made: copies of the progress.csv and
 # config of the λ1 = λ2 = 3e-3 stored-state run (seed 0) and of the default-λ stored-state run on
 # seed 1, of the eval.csv/episodes.csv of every 20k checkpoint's `smode eval --noise 0|0.1
 # --episodes 10` (kept by walker2d-watch-evals.sh as $W/evals/<run>/<step>[-noise0.1]/), then two
-# `smode plot` figures: seed 0 under stored state at λ = 1e-2 (the default, session 16), 3e-3 (this
-# run) and 1e-3 (session 20), carried only; and the default λ under stored state on seeds 0 and 1.
+# `smode plot` figures: seed 0 under stored state at λ = 1e-2 (the default), 3e-3 (this
+# run) and 1e-3, carried only; and the default λ under stored state on seeds 0 and 1.
 # SMODE: the binary (default target/release/smode).
 # W: the directory holding runs/ and evals/ (default: the repository root); run from the root.
 set -euo pipefail

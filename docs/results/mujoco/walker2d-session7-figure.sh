@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
-# How walker2d-session7-early.png was drawn (docs/results/mujoco.md, session 7): every curve cut at
+# The run directories under docs/results/mujoco are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/mujoco docs/results/mujoco
+# How walker2d-session7-early.png was drawn (docs/results/mujoco.md): every curve cut at
 # the shortest stateless run's last evaluation, then one `smode plot` overlay of the carried
 # (protocol) columns. Run from the repository root after the runs below exist under runs/.
 set -euo pipefail

@@ -1,6 +1,8 @@
 #!/bin/bash
+# The run directories under docs/results/mujoco are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/mujoco docs/results/mujoco
 # Every new evaluation of the two resumed Walker2d runs: re-evaluate its last checkpoint with the
-# carried state (must match progress.csv) and with --stateless. Session 6, run beside the two
+# carried state (must match progress.csv) and with --stateless. Run beside the two
 # training processes; smode-s6b is `cargo build` of commit c143abf (the first with --stateless).
 B=/work/main/runs/bin/smode-s6b
 W=/work/main/runs/s6watch

@@ -1,5 +1,7 @@
 #!/usr/bin/env python3
-"""Summary rows of Walker2d progress.csv files (docs/results/mujoco.md, sessions 16-17): penalty at
+# The run directories under docs/results/mujoco are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/mujoco docs/results/mujoco
+"""Summary rows of Walker2d progress.csv files (docs/results/mujoco.md): penalty at
 chosen steps, eval TAR median from a step and best, carried/stateless fluctuation medians and how
 many evaluations the carried policy is the smoother. Usage: summary.py [--from STEP] [--to STEP] CSV..."""
 import csv, statistics, sys

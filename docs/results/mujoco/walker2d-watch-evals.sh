@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
-# The watcher of docs/results/mujoco.md sessions 18-19, run from the directory holding runs/ and the
+# The run directories under docs/results/mujoco are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/mujoco docs/results/mujoco
+# The watcher of docs/results/mujoco.md, run from the directory holding runs/ and the
 # binary smode-bin beside the training processes: after every new checkpoint at a multiple of 20k
 # steps of RUN (its progress row N, then a newer last.safetensors), `smode eval` it at noise 0 and
 # 0.1, 10 episodes, and keep copies of eval/ as evals/RUN/N and evals/RUN/N-noise0.1.

@@ -1,4 +1,6 @@
 #!/usr/bin/env bash
+# The run directories under docs/results/smode-readings are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smode-readings docs/results/smode-readings
 # The SmODE-readings comparison of docs/results/smode-readings.md: INFADP on vehicle-dlc at
 # Gaussian observation noise 0.2, 200k steps (the scenario's budget), each run evaluated over 20
 # episodes from its last checkpoint, with the state carried and zeroed (--stateless).

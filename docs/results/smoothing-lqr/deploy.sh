@@ -1,4 +1,6 @@
 #!/usr/bin/env bash
+# The run directories under docs/results/smoothing-lqr are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smoothing-lqr docs/results/smoothing-lqr
 # The deployment-only filters of docs/results/smoothing-lqr.md: on every plain `mlp` run of the
 # grid's RUNS folder, `smode eval` over 20 episodes from the last checkpoint at the run's own
 # noise (KIND), through a first-order action filter and, separately, an observation filter of

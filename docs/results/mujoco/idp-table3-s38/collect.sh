@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
-# How docs/results/mujoco.md's session-38 InvertedDoublePendulum files were made, from the runs of
+# The run directories under docs/results/mujoco are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/mujoco docs/results/mujoco
+# How docs/results/mujoco.md's InvertedDoublePendulum files (this folder) were made, from the runs of
 # run.sh (this folder): each run's progress.csv and config, `smode eval` of its last checkpoint
 # (20 episodes) at its own noise level and without noise (SmODE's eval also gives the stateless
 # numbers and each ODE layer's retention), the MLP through an action filter β = 0.5, and one

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The session-38 InvertedDoublePendulum-v5 runs of docs/results/mujoco.md, as they were run (binary
+# The InvertedDoublePendulum-v5 runs of docs/results/mujoco.md, as they were run (binary
 # of df44812, one compute thread each, two or three side by side on the 2-core AVX2 EPYC).
 # SMODE: the binary (default target/release/smode); runs go to $R (default runs).
 set -euo pipefail
@@ -10,7 +10,7 @@ t() { "$smode" --quiet --out "$R" train --env inverted-double-pendulum --noise l
 t --net mlp --seed 0 --steps 150000 --name idp-mlp-l1-s0 &
 t --net smode --seed 0 --steps 150000 --name idp-smode-l1-s0 &
 wait
-# 2. Beside them (a third process), the noise-free check: the MLP of session 3's run again.
+# 2. Beside them (a third process), the noise-free check: the MLP of the run again.
 "$smode" --quiet --out "$R" train --env inverted-double-pendulum --net mlp --seed 0 --steps 50000 \
   --set eval.interval=5000 --name idp-mlp-n0-s0
 # 3. As cores freed: SmODE seed 0 at λ1 = λ2 = 1e-3 (Table 11 × 0.1), and SmODE seed 1 at

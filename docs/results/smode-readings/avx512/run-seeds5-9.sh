@@ -1,5 +1,7 @@
 #!/bin/bash
-# Session 32: seeds 5-9 of the targets' comparison (smoothing grid's mlp and smode arms, Gaussian 0.2) on the AVX-512 path.
+# The run directories under docs/results/smode-readings are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smode-readings docs/results/smode-readings
+# Seeds 5-9 of the targets' comparison (smoothing grid's mlp and smode arms, Gaussian 0.2) on the AVX-512 path.
 cd /work/exp/veh-ofilter
 B=/work/exp/bin/smode-d91e71a
 echo "grid10 start $(date -u +%T)" >> times.log

@@ -1,3 +1,5 @@
+# The run directories under docs/results/smode-readings are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smode-readings docs/results/smode-readings
 """The memory of the 1M-step SmODE runs, from each run's `smode eval` at Gaussian 0.2 (20
 episodes, eval/gaussian-0.2/eval.csv): each ODE layer's time constant in environment steps, the
 same weights' return and fluctuation run stateless, and carried ÷ stateless fluctuation (how much

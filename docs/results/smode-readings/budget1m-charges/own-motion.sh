@@ -1,4 +1,6 @@
 #!/bin/bash
+# The run directories under docs/results/smode-readings are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smode-readings docs/results/smode-readings
 # Traces of the 1M both-charges runs without noise (with the MPC on the true state from the same
 # initial states) and under their training noise, 20 episodes each; then their actions are
 # copied into own-motion/ for own_motion.py (the full traces are 4-5 MB a run).

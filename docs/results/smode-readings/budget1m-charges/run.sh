@@ -1,5 +1,7 @@
 #!/bin/bash
-# Session 35: both loop charges at λ_L = λ_M = 10 (the smoothing grid's plain `mlp` and `smode`
+# The run directories under docs/results/smode-readings are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smode-readings docs/results/smode-readings
+# Both loop charges at λ_L = λ_M = 10 (the smoothing grid's plain `mlp` and `smode`
 # arms given both weights, the committed configs of loop-motion-sweep/lambda10) on vehicle-dlc at
 # Gaussian 0.2, retrained for 1M steps instead of the scenario's 200k (same configs, same seeds),
 # evaluated every 20k steps, then `smode eval` (20 episodes, carried state) from the last

@@ -1,5 +1,7 @@
 #!/bin/bash
-# Session 34: the smoothing grid's default `smode` and plain `mlp` arms at Gaussian 0.2 on
+# The run directories under docs/results/smode-readings are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smode-readings docs/results/smode-readings
+# The smoothing grid's default `smode` and plain `mlp` arms at Gaussian 0.2 on
 # vehicle-dlc, retrained for 1M steps instead of the scenario's 200k (same configs, same seeds),
 # evaluated every 20k steps, then `smode eval` (20 episodes, carried state) from the last
 # checkpoint. Two runs at a time; a run with a `done` marker is skipped, an unfinished one redone.

@@ -1,3 +1,5 @@
+# The run directories under docs/results/smode-readings are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smode-readings docs/results/smode-readings
 """The targets' comparison over a 1M-step budget: the MLP and the default SmODE (the smoothing
 grid's `mlp` and `smode` arms, Gaussian 0.2, vehicle-dlc) trained for 1M steps with an
 evaluation every 20k steps (10 episodes each; run.sh). Prints, in markdown:
@@ -10,7 +12,7 @@ evaluation every 20k steps (10 episodes each; run.sh). Prints, in markdown:
      A seed the committed dir lacks (seeds 5-7: the AVX2 draw has 0-4) shows at 200k its own
      progress.csv row instead, 10 episodes, without tau, marked *.
     python3 table.py <dir with mlp-s<N> and smode-s<N> run directories> <committed runs dir> [seeds]
-  Session 35's runs with both loop charges (../budget1m-charges/) are read the same way, with a
+  The runs with both loop charges (../budget1m-charges/) are read the same way, with a
   committed dir that does not exist ('-'): no AVX2 run of theirs was committed at 200k, so every
   seed's 200k column is its own progress row.
   seeds: a count from 0 (default 5) or a range such as 5-7.

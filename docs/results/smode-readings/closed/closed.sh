@@ -1,4 +1,6 @@
 #!/usr/bin/env bash
+# The run directories under docs/results/smode-readings are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smode-readings docs/results/smode-readings
 # The closed-loop noise response of docs/results/smode-readings.md ("The closed loop"): on every
 # run directory under RUNS, `smode fluctuation --response-lags 20 --closed-loop` at the run's own
 # noise (LEVEL of KIND, default 0.2 gaussian) and without noise (the linearisation around the

@@ -1,4 +1,6 @@
 #!/usr/bin/env python3
+# The run directories under docs/results/smode-readings are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smode-readings docs/results/smode-readings
 """One row per run of what closed.sh measured, at the run's noise (LEVEL of KIND, default 0.2
 gaussian) and at noise 0: the trace's return
 and fluctuation (eq. 5, the mean norm of the step-to-step action change) and its RMS step-to-step

@@ -1,4 +1,6 @@
 #!/usr/bin/env python3
+# The run directories under docs/results/smode-readings are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smode-readings docs/results/smode-readings
 """The closed-loop response per lag of closed.sh's runs: E||G_k||^2 over E||G_0||^2 against k at
 noise 0.2, one line per run, the open-loop response of the same runs dashed (matplotlib). A run
 measured behind a deployment filter is read from its suffixed folder (gaussian-0.2-afilter0.5).

@@ -1,4 +1,6 @@
 #!/usr/bin/env python3
+# The run directories under docs/results/smode-readings are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smode-readings docs/results/smode-readings
 """Across the closed-loop plans: each run's open-loop sustained gain (noise-response-summary.csv
 at noise 0.2) beside how well its closed loop damps (closed_lag20_over_peak_noise0 of the plan's
 closed-plan*.csv: the energy left at lag 20 over the peak, without noise), and Spearman's rank

@@ -1,4 +1,6 @@
 #!/usr/bin/env python3
+# The run directories under docs/results/smode-readings are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smode-readings docs/results/smode-readings
 """One closed-loop plan's per-seed table of docs/results/smode-readings.md, as markdown rows:
 for the MLP setting, TAR / fluctuation / sustained gain and closed ÷ open / G_20 ÷ peak; for the
 SmODE setting, TAR / fluctuation, gain at once / sustained, closed ÷ open / G_20 ÷ peak at the

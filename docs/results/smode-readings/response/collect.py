@@ -1,4 +1,6 @@
 #!/usr/bin/env python3
+# The run directories under docs/results/smode-readings are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smode-readings docs/results/smode-readings
 """One row per (run, deployment filter) of the noise responses that response.sh measured:
 the run's evaluation (TAR, fluctuation, layer-1 retention), its noise response
 (docs/metrics.md "Noise response") and the first-order prediction of its noise jitter,

@@ -1,4 +1,6 @@
 #!/usr/bin/env bash
+# The run directories under docs/results/smode-readings are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smode-readings docs/results/smode-readings
 # Copy what response.sh measured in RUNS into DEST (this folder's traces/): per run, each traced
 # variant's episodes.csv and noise-response files, and the noise-free evaluation's eval.csv.
 # Usage: copy.sh RUNS DEST

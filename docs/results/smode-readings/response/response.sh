@@ -1,4 +1,6 @@
 #!/usr/bin/env bash
+# The run directories under docs/results/smode-readings are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smode-readings docs/results/smode-readings
 # The noise response of docs/results/smode-readings.md ("Does the memory filter the noise?"):
 # `smode fluctuation --response-lags 20` on every run directory under RUNS (20 episodes, each run's
 # own noise; MLP runs also behind a deployment action filter of beta 0.5) and `smode eval --noise 0`

@@ -1,6 +1,8 @@
 #!/bin/bash
-# The closed-loop response of every LQR smoothing arm but mlp and smode (measured in session 30),
-# and of the four scaled/burn-in grids of session 31, at 0.2, 0.4 and 0.6.
+# The run directories under docs/results/smoothing-lqr are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smoothing-lqr docs/results/smoothing-lqr
+# The closed-loop response of every LQR smoothing arm but mlp and smode (measured earlier),
+# and of the four scaled/burn-in grids, at 0.2, 0.4 and 0.6.
 set -u
 cd /work/exp/lqr-more
 bin=/work/exp/lqr-more/smode-f4257dd

@@ -1,5 +1,7 @@
 #!/bin/bash
-# The closed-loop response of session 30's CAPS λ = 50 runs (docs/results/smoothing-lqr/caps50/).
+# The run directories under docs/results/smoothing-lqr are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smoothing-lqr docs/results/smoothing-lqr
+# The closed-loop response of the CAPS λ = 50 runs (docs/results/smoothing-lqr/caps50/).
 cd /work/exp/lqr-more
 bin=/work/exp/lqr-more/smode-f4257dd
 closed=/work/main/docs/results/smode-readings/closed/closed.sh

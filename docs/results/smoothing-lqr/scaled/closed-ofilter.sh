@@ -1,6 +1,8 @@
 #!/bin/bash
+# The run directories under docs/results/smoothing-lqr are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smoothing-lqr docs/results/smoothing-lqr
 # The observation filter in training measured again with the meter that perturbs the raw
-# observation before the task's filter (session 31's fix), at 0.2, 0.4 and 0.6.
+# observation before the task's filter (the fix), at 0.2, 0.4 and 0.6.
 cd /work/exp/lqr-more
 bin=/work/exp/lqr-more/smode-meterfix
 closed=/work/main/docs/results/smode-readings/closed/closed.sh

@@ -1,3 +1,5 @@
+# The run directories under docs/results/smoothing are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smoothing docs/results/smoothing
 # The policy output u_t behind the training-mode action filter, recovered from the applied
 # action of `smode fluctuation` traces: a_0 = u_0, a_t = b*a_(t-1) + (1-b)*u_t (u clipped to
 # [-1, 1]), so u_t = (a_t - b*a_(t-1))/(1-b). Prints the fluctuation ratio (eq. 5) of both.

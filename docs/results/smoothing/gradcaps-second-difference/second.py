@@ -1,3 +1,5 @@
+# The run directories under docs/results/smoothing are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smoothing docs/results/smoothing
 # First and second differences of the applied action in `smode fluctuation` traces, per arm:
 # the fluctuation ratio (eq. 5, mean of ||a_t - a_(t-1)||) and the mean of ||2a_t - a_(t+1) - a_(t-1)||,
 # the quantity Grad-CAPS' temporal term penalises. Run from a folder holding copies of the grid

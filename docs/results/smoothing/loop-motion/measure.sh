@@ -1,4 +1,6 @@
 #!/usr/bin/env bash
+# The run directories under docs/results/smoothing are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smoothing docs/results/smoothing
 # The mechanism behind the loop-motion arms' numbers (docs/results/smoothing.md, "Both loop
 # charges across the noise levels"): on every run of the grid's RUNS folder, `smode eval` over
 # 20 episodes from the last checkpoint at the run's own noise (SmODE also statelessly, which

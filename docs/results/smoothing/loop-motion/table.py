@@ -1,4 +1,6 @@
 #!/usr/bin/env python3
+# The run directories under docs/results/smoothing are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smoothing docs/results/smoothing
 """The tables of docs/results/smoothing.md, "Both loop charges across the noise levels": per
 noise level, the grid's mlp-loop1-motion1 and smode-loop1-motion1 runs seed by seed (TAR and
 fluctuation from each run's result.csv; SmODE's stateless TAR and layer-1 τ from its `smode

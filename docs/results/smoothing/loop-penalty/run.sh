@@ -1,4 +1,6 @@
 #!/usr/bin/env bash
+# The run directories under docs/results/smoothing are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smoothing docs/results/smoothing
 # The MLP with INFADP's loop_noise_penalty (lambda_L = 1) at the smoothing grid's other noisy
 # levels (0.05 and 0.1; noise 0 is refused: the penalty has no noise to respond to), five seeds,
 # each from the grid's own `mlp` config at that level, then `smode eval` over 20 episodes from

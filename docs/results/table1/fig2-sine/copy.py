@@ -1,3 +1,5 @@
+# The run directories under docs/results/table1 are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/table1 docs/results/table1
 """Copy what table.py reads (and the run records) from trained run directories into the repo:
 config.yaml, progress.csv, eval/gaussian-<level>/eval.csv and eval/gaussian-0/eval.csv, and the
 fluctuation traces cut to the columns table.py reads (episode, t, action_0, action_1, state_4; the full traces are 4–5 MB a run).

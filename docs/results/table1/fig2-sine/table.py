@@ -1,3 +1,5 @@
+# The run directories under docs/results/table1 are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/table1 docs/results/table1
 """Fig. 2's sine curve: the MLP and SmODE trained on vehicle-sine at Gaussian <level> (default
 0.05), per seed.
 

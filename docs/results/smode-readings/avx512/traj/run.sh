@@ -1,5 +1,7 @@
 #!/bin/bash
-# Session 32: seeds 6, 9 (oscillating) and 7 (smooth) of the default SmODE at Gaussian 0.2 retrained with an evaluation every 10k steps (training is unchanged by the evaluation interval: the final result must equal the grid's).
+# The run directories under docs/results/smode-readings are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smode-readings docs/results/smode-readings
+# Seeds 6, 9 (oscillating) and 7 (smooth) of the default SmODE at Gaussian 0.2 retrained with an evaluation every 10k steps (training is unchanged by the evaluation interval: the final result must equal the grid's).
 cd /work/exp/traj32
 B=/work/exp/bin/smode-d91e71a
 echo "start $(date -u +%T)" > times.txt

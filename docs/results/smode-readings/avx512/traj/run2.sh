@@ -1,5 +1,7 @@
 #!/bin/bash
-# Session 32: every other seed of the targets' comparison (mlp and smode, seeds 0-9) retrained with an evaluation every 10k steps.
+# The run directories under docs/results/smode-readings are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smode-readings docs/results/smode-readings
+# Every other seed of the targets' comparison (mlp and smode, seeds 0-9) retrained with an evaluation every 10k steps.
 cd /work/exp/traj32
 R=/work/exp/veh-ofilter/out/ablation-vehicle-dlc-smoothing/runs
 B=/work/exp/bin/smode-d91e71a

@@ -1,3 +1,5 @@
+# The run directories under docs/results/smode-readings are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smode-readings docs/results/smode-readings
 """The targets' comparison read over the second half of training: per seed, the mean of the
 evaluations at 100k-200k steps (every 10k, 10 episodes each) of the MLP and the default SmODE
 retrained with eval.interval=10000 (run.sh, run2.sh), beside the 200k evaluation alone.

@@ -1,4 +1,4 @@
-# Plan 20's pair (both INFADP loop charges, the MLP and SmODE alike) at λ_L = λ_M = 10, a decade
+# The smode-readings/plan20.txt pair (both INFADP loop charges, the MLP and SmODE alike) at λ_L = λ_M = 10, a decade
 # from CAPS' weight 1 that the smoothing grid's loop-motion arms use; vehicle-dlc, noise 0.2.
 env: vehicle-dlc
 what: smoothing

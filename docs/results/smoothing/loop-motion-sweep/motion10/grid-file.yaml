@@ -1,6 +1,6 @@
 # The motion charge alone at λ_M = 10 (λ_L = 0), the MLP and SmODE alike, vehicle-dlc, noise 0.2:
-# which of the two charges does the work of the pair at λ = 10 (λ_L = 10 alone is plan 18;
-# λ_M = 1 alone is plan 21).
+# which of the two charges does the work of the pair at λ = 10 (λ_L = 10 alone is plan18.txt;
+# λ_M = 1 alone is plan21.txt).
 env: vehicle-dlc
 what: smoothing
 variants: [mlp, smode]

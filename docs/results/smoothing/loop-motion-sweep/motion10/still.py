@@ -1,4 +1,6 @@
 #!/usr/bin/env python3
+# The run directories under docs/results/smoothing are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smoothing docs/results/smoothing
 """Does a policy trained with the motion charge alone hold still on clean inputs? Per run of RUNS
 and per noise level (0 and the run's own, gaussian), from the traces `closed.sh` leaves in each
 run's fluctuation/ folder: the first episode's length in steps, and the mean and the standard

@@ -1,4 +1,6 @@
 #!/bin/bash
+# The run directories under docs/results/table1 are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/table1 docs/results/table1
 # Fig. 2's sine curve at std 0.2236 (the text's "variance 0.05" read literally) under both loop
 # charges (λ_L = λ_M = 10, both nets alike): vehicle-sine, seeds 0-4, 200k steps; two runs at a
 # time (a queue); then smode eval (20 episodes) with and without noise.

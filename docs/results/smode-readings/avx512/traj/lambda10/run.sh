@@ -1,5 +1,7 @@
 #!/bin/bash
-# Session 32: both loop charges at lambda_L = lambda_M = 10 (session 29's ten-seed grid, AVX-512 path), mlp and smode at Gaussian 0.2, seeds 0-9, retrained with an evaluation every 10k steps.
+# The run directories under docs/results/smode-readings are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smode-readings docs/results/smode-readings
+# Both loop charges at lambda_L = lambda_M = 10 (the ten-seed grid, AVX-512 path), mlp and smode at Gaussian 0.2, seeds 0-9, retrained with an evaluation every 10k steps.
 cd /work/exp/traj32l10
 R=/work/exp/sweep/out-10-ten/ablation-vehicle-dlc-smoothing/runs
 B=/work/exp/bin/smode-d91e71a
