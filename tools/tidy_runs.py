@@ -32,6 +32,9 @@ run on that copy). `pack` checks exactly that before it deletes anything:
 
   python3 tools/tidy_runs.py pack docs/results/smoothing
 
+To add runs to a packed folder, copy their directories in and pack it again: `pack` rebuilds
+the packed runs in place first and packs them all together.
+
 Every value is kept as its text; nothing is parsed as a number. Standard library only.
 """
 
@@ -168,7 +171,7 @@ def read_text(path):
         return None
 
 
-def roots_of(folder, files):
+def roots_of(files):
     """The experiment folder and every folder below it with a grid.yaml."""
     roots = {""}
     for f in files:
@@ -192,7 +195,7 @@ def sub(path, root):
     return path[len(root) + 1 :] if root else path
 
 
-def plan_root(folder, root, files, texts):
+def plan_root(root, files, texts):
     """The tidy files of one root: {name: text}, layout entries, the files they replace."""
     cfg_dirs = set()
     configs = OrderedDict()  # run -> (orig path, pairs)
@@ -259,32 +262,30 @@ def plan_root(folder, root, files, texts):
             keys = [k for k, _ in configs[r][1]]
             if keys != [k for k in order if k in set(keys)]:
                 own_order[r] = keys
-        consistent = True
-        if consistent:
-            values = {r: dict(configs[r][1]) for r in runs}
-            differ = [
-                k
-                for k in order
-                if len({values[r].get(k, None) for r in runs}) > 1 or k == "seed"
-            ]
-            common = [(k, values[runs[0]][k]) for k in order if k not in differ]
-            res_header = []
+        values = {r: dict(configs[r][1]) for r in runs}
+        differ = [
+            k
+            for k in order
+            if len({values[r].get(k, None) for r in runs}) > 1 or k == "seed"
+        ]
+        common = [(k, values[runs[0]][k]) for k in order if k not in differ]
+        res_header = []
+        if join_results:
+            res_header = next(iter(results.values()))[1][0]
+        res_names = ["result." + c if c in differ or c in ("run",) else c for c in res_header]
+        header = ["run"] + differ + res_names
+        rows = [header]
+        for r in runs:
+            row = [r] + [values[r].get(k, "") for k in differ]
             if join_results:
-                res_header = next(iter(results.values()))[1][0]
-            res_names = ["result." + c if c in differ or c in ("run",) else c for c in res_header]
-            header = ["run"] + differ + res_names
-            rows = [header]
-            for r in runs:
-                row = [r] + [values[r].get(k, "") for k in differ]
-                if join_results:
-                    if r in results:
-                        row += results[r][1][1][0]
-                    else:
-                        row += [""] * len(res_header)
-                rows.append(row)
-            if any(v == "" for r in runs for v in values[r].values()):
-                consistent = False
-        if consistent:
+                if r in results:
+                    row += results[r][1][1][0]
+                else:
+                    row += [""] * len(res_header)
+            rows.append(row)
+        # An empty cell means "no such key", so a config with an empty value stays a file.
+        usable = not any(v == "" for r in runs for v in values[r].values())
+        if usable:
             tidy["runs.csv"] = write_csv(rows)
             tidy["base.yaml"] = render_yaml(common)
             layout.append(
@@ -420,24 +421,36 @@ def unpack_root(root_dir, entries, read):
     return out
 
 
-def git_files(folder):
-    import subprocess
-
-    r = subprocess.run(["git", "ls-files", "-z", "--", folder], capture_output=True, check=True)
-    return [p for p in r.stdout.decode().split("\0") if p]
+def folder_files(folder):
+    """Every file below `folder`, relative to it (caches left out)."""
+    out = []
+    for d, dirs, names in os.walk(folder):
+        dirs[:] = sorted(x for x in dirs if x not in ("__pycache__", ".git"))
+        out += [os.path.relpath(os.path.join(d, n), folder) for n in names]
+    # Byte order of the whole path, as git lists files: the tidy files' row order.
+    return sorted(out)
 
 
 def pack(folder):
+    """Pack `folder`'s run directories. A folder packed already is unpacked in place first, so
+    that runs copied in beside the tidy files are packed with the others."""
     folder = folder.rstrip("/")
     if os.path.exists(os.path.join(folder, LAYOUT)):
-        sys.exit(f"{folder} is packed already ({LAYOUT} exists); unpack it first")
-    files = [os.path.relpath(p, folder) for p in git_files(folder)]
-    files = [f for f in files if os.path.isfile(os.path.join(folder, f))]
+        with open(os.path.join(folder, LAYOUT)) as f:
+            old = json.load(f)
+        unpack(folder, folder)
+        for root, entries in old.items():
+            for e in entries:
+                for name in (e["tidy"], e.get("base")):
+                    if name and os.path.exists(os.path.join(folder, root, name)):
+                        os.remove(os.path.join(folder, root, name))
+        os.remove(os.path.join(folder, LAYOUT))
+    files = folder_files(folder)
     texts = {}
     for f in files:
         if not f.endswith(KEEP_EXT):
             texts[f] = read_text(os.path.join(folder, f))
-    roots = roots_of(folder, files)
+    roots = roots_of(files)
     by_root = defaultdict(list)
     for f in files:
         by_root[root_of(f, roots)].append(f)
@@ -445,20 +458,20 @@ def pack(folder):
     writes = {}
     removed = []
     for root in sorted(by_root):
-        tidy, entries, replaced = plan_root(folder, root, by_root[root], texts)
+        tidy, entries, replaced = plan_root(root, by_root[root], texts)
         if not entries:
             continue
         # Exact: what unpack would rebuild from these texts equals every replaced file.
         rebuilt = unpack_root(root, entries, lambda n: tidy[n])
         for f in replaced:
             if rebuilt.get(sub(f, root)) != texts[f]:
-                sys.exit(f"{folder}/{f}: the tidy files would not rebuild it exactly; nothing written")
+                sys.exit(f"{folder}/{f}: the tidy files would not rebuild it exactly; no tidy file written")
         if set(rebuilt) != {sub(f, root) for f in replaced}:
             sys.exit(f"{folder}/{root}: tidy files rebuild other files than they replace")
         for name, text in tidy.items():
             p = os.path.join(root, name)
             if p in files:
-                sys.exit(f"{folder}/{p} exists; nothing written")
+                sys.exit(f"{folder}/{p} exists; no tidy file written")
             writes[p] = text
         layout[root] = entries
         removed += replaced
