@@ -9,10 +9,20 @@ and alpha, batch 256, gamma 0.99, tau 0.005, 1 update per environment step, targ
 -dim(A), 5,000 uniform-random steps before learning. Every --eval-every steps, --eval-episodes
 deterministic episodes (tanh of the mean) on a separate env; prints `step,tar` lines.
 
+With --checkpoint FILE, every evaluation also saves the whole run (networks, optimisers,
+replay buffer, random generators, the simulator's mjData and the time limit's counter) to
+FILE, and a run started with an existing FILE continues from it exactly, printing only the
+rows after it (append them: `>>`). A run stopped between evaluations loses only the steps
+since the last one.
+
   pip install torch gymnasium==1.4.0 mujoco==3.17.0 imageio packaging
   python3 tools/reference/sac_gym.py --env Hopper-v5 --steps 100000 --seed 0 > sac.csv
+  python3 tools/reference/sac_gym.py --env Hopper-v5 --steps 200000 --seed 1 \
+      --checkpoint ref-s1.pt >> ref-s1.csv     # the same line again continues it
 """
 import argparse
+import os
+import pickle
 import time
 
 import gymnasium as gym
@@ -29,6 +39,7 @@ p.add_argument("--start", type=int, default=5_000)
 p.add_argument("--eval-every", type=int, default=5_000)
 p.add_argument("--eval-episodes", type=int, default=10)
 p.add_argument("--threads", type=int, default=1)
+p.add_argument("--checkpoint", default=None, help="save at every evaluation; resume from it")
 args = p.parse_args()
 torch.set_num_threads(args.threads)
 torch.manual_seed(args.seed)
@@ -99,10 +110,58 @@ def evaluate():
     return float(np.mean(total))
 
 
-o, _ = env.reset(seed=args.seed)
-t0 = time.time()
-print("step,tar,wall_s", flush=True)
-for t in range(1, args.steps + 1):
+import mujoco  # noqa: E402  (after gymnasium, which loads it)
+
+
+def save(path, t, o, wall):
+    w = env
+    while not hasattr(w, "_elapsed_steps"):
+        w = w.env
+    state = {
+        "t": t, "o": o, "wall": wall,
+        "nets": [m.state_dict() for m in (actor, q1, q2, q1_t, q2_t)],
+        "opts": [x.state_dict() for x in (opt_pi, opt_q, opt_a)],
+        "log_alpha": log_alpha.detach().clone(),
+        "buffer": [x[:t].copy() for x in (B_o, B_a, B_r, B_o2, B_d)],
+        "rng": pickle.dumps(rng), "torch_rng": torch.get_rng_state(),
+        "env_data": pickle.dumps(env.unwrapped.data), "elapsed": w._elapsed_steps,
+        "env_rng": pickle.dumps(env.unwrapped.np_random),
+    }
+    torch.save(state, path + ".tmp")
+    os.replace(path + ".tmp", path)
+
+
+def load(path):
+    global rng
+    s = torch.load(path, weights_only=False)
+    for m, sd in zip((actor, q1, q2, q1_t, q2_t), s["nets"]):
+        m.load_state_dict(sd)
+    for x, sd in zip((opt_pi, opt_q, opt_a), s["opts"]):
+        x.load_state_dict(sd)
+    with torch.no_grad():
+        log_alpha.copy_(s["log_alpha"])
+    for dst, src in zip((B_o, B_a, B_r, B_o2, B_d), s["buffer"]):
+        dst[: len(src)] = src
+    rng = pickle.loads(s["rng"])
+    torch.set_rng_state(s["torch_rng"])
+    env.reset(seed=args.seed)  # builds the wrappers' state; everything below overwrites it
+    mujoco.mj_copyData(env.unwrapped.data, env.unwrapped.model, pickle.loads(s["env_data"]))
+    w = env
+    while not hasattr(w, "_elapsed_steps"):
+        w = w.env
+    w._elapsed_steps = s["elapsed"]
+    env.unwrapped._np_random = pickle.loads(s["env_rng"])
+    return s["t"], s["o"], s["wall"]
+
+
+if args.checkpoint and os.path.exists(args.checkpoint):
+    start_t, o, wall0 = load(args.checkpoint)
+else:
+    start_t, wall0 = 0, 0.0
+    o, _ = env.reset(seed=args.seed)
+    print("step,tar,wall_s", flush=True)
+t0 = time.time() - wall0
+for t in range(start_t + 1, args.steps + 1):
     if t <= args.start:
         a = rng.uniform(-1, 1, act_dim).astype(np.float32)
     else:
@@ -145,3 +204,5 @@ for t in range(1, args.steps + 1):
                     pt.mul_(1 - TAU).add_(TAU * pp)
     if t % args.eval_every == 0:
         print(f"{t},{evaluate():.1f},{time.time() - t0:.1f}", flush=True)
+        if args.checkpoint:
+            save(args.checkpoint, t, o, time.time() - t0)
