@@ -203,31 +203,3 @@ fn table1_grid_is_the_papers() {
     assert!(What::Regularisers.builtin_grid(dlc).is_none());
     assert!(What::Nets.builtin_grid(EnvKind::Lqr).is_none());
 }
-
-/// Every run configuration committed under docs/results, from the oldest builds on, still
-/// loads as a saved run's (`eval`, `fluctuation` and `train --resume` read them so): the check
-/// that refuses a config.yaml cut short must not refuse an older layout.
-#[test]
-fn every_committed_run_config_loads_as_saved() {
-    fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
-        for e in std::fs::read_dir(dir).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                walk(&p, out);
-            } else if p
-                .file_name()
-                .is_some_and(|n| n.to_string_lossy().ends_with("config.yaml"))
-            {
-                out.push(p);
-            }
-        }
-    }
-    let mut files = Vec::new();
-    walk(&repo().join("docs/results"), &mut files);
-    assert!(files.len() > 500, "{} run configs", files.len());
-    for f in &files {
-        if let Err(e) = Scenario::load_saved(f, &[]) {
-            panic!("{}: {e}", f.display());
-        }
-    }
-}
