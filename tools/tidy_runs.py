@@ -17,7 +17,7 @@ folder itself and every folder below it that holds a grid.yaml):
               out when always empty), then the file's own columns, one row per row of each file.
               Files with another header go to <name>-2.csv, <name>-3.csv, ...; the loose CSV
               files that are a run's own (walker2d-dsac-smode-s0.csv beside its .config.yaml) go
-              to loose.csv with `run` = the file's name.
+              to curves.csv with `run` = the file's name (their progress curves).
   logs.csv    text logs: `run`, `part`, `file`, `text` (the whole file in one cell).
   grid.yaml   untouched: `smode ablate --config <root>/grid.yaml` plans the same runs
               (tests/run_data.rs checks this for a committed grid).
@@ -330,7 +330,7 @@ def plan_root(root, files, texts):
         # the grid's aggregates (ablation.csv, mpc.csv) stay where the pages link them.
         if loose and not any(rel.startswith(r) for r in configs if "/" not in r):
             continue
-        key = ("loose" if loose else b[: -len(".csv")], tuple(parsed[0]), parsed[2])
+        key = ("curves" if loose else b[: -len(".csv")], tuple(parsed[0]), parsed[2])
         groups.setdefault(key, []).append((f, parsed))
 
     by_name = defaultdict(list)
@@ -347,7 +347,7 @@ def plan_root(root, files, texts):
             entries = []
             for f, (h, body, _) in members:
                 rel = sub(f, root)
-                if name == "loose":
+                if name == "curves":
                     run, part = rel[: -len(".csv")], ""
                 else:
                     run, part = run_part(rel)
