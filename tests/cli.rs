@@ -937,7 +937,7 @@ fn mismatched_or_damaged_checkpoints_are_reported() {
         "config.yaml lacks `eval.episodes`",
     );
     // A run saved before `eval.stateless` and `preset` existed ends at `eval.episodes`: it
-    // still loads (docs/results/mujoco/*.config.yaml are such files).
+    // still loads (the older runs of docs/results/mujoco/runs.csv are such runs).
     let d = copy("old");
     let old: String = cfg
         .lines()
