@@ -4,15 +4,16 @@
 # Every new evaluation of the two resumed Walker2d runs: re-evaluate its last checkpoint with the
 # carried state (must match progress.csv) and with --stateless. Run beside the two
 # training processes; smode-s6b is `cargo build` of commit c143abf (the first with --stateless).
-B=/work/main/runs/bin/smode-s6b
-W=/work/main/runs/s6watch
+: "${REPO:?set REPO to the repository root}"
+B=$REPO/runs/bin/smode-s6b
+W=$REPO/runs/s6watch
 OUT=$W/stateless.csv
 [ -f $OUT ] || echo "seed,step,progress_eval_tar,carried_tar,carried_fluct,stateless_tar,stateless_fluct" > $OUT
 declare -A seen
 for s in 0 1; do seen[$s]=$(awk -F, -v s=$s '$1==s{x=$2} END{print x}' $OUT); done
 while true; do
   for s in 0 1; do
-    R=/work/main/runs/walker2d-smode-espu1-s$s
+    R=$REPO/runs/walker2d-smode-espu1-s$s
     row=$(tail -1 $R/progress.csv); step=${row%%,*}
     if [ "${seen[$s]}" != "$step" ]; then
       seen[$s]=$step

@@ -7,9 +7,11 @@
 # evaluated every 20k steps, then `smode eval` (20 episodes, carried state) from the last
 # checkpoint and again without noise. Two runs at a time; a run with a `done` marker is skipped,
 # an unfinished one redone.
-cd /work/exp/charges35
-B=/work/exp/bin/smode
-C=/work/main/docs/results/smoothing/loop-motion-sweep/lambda10/runs
+: "${EXP:?set EXP to the directory the runs were made in}"
+: "${REPO:?set REPO to the repository root}"
+cd $EXP/charges35
+B=$EXP/bin/smode
+C=$REPO/docs/results/smoothing/loop-motion-sweep/lambda10/runs
 echo "start $(date -u +%T)" >> times.txt
 for s in ${SEEDS:-0 1 2 3 4}; do
   for v in smode mlp; do

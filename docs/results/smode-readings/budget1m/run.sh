@@ -5,9 +5,11 @@
 # vehicle-dlc, retrained for 1M steps instead of the scenario's 200k (same configs, same seeds),
 # evaluated every 20k steps, then `smode eval` (20 episodes, carried state) from the last
 # checkpoint. Two runs at a time; a run with a `done` marker is skipped, an unfinished one redone.
-cd /work/exp/budget34
-B=/work/exp/bin/smode
-C=/work/main/docs/results/smode-readings/avx512/runs
+: "${EXP:?set EXP to the directory the runs were made in}"
+: "${REPO:?set REPO to the repository root}"
+cd $EXP/budget34
+B=$EXP/bin/smode
+C=$REPO/docs/results/smode-readings/avx512/runs
 echo "start $(date -u +%T)" >> times.txt
 for s in ${SEEDS:-0 1 2 3 4}; do
   for v in smode mlp; do

@@ -4,15 +4,17 @@
 # The closed-loop response of every LQR smoothing arm but mlp and smode (measured earlier),
 # and of the four scaled/burn-in grids, at 0.2, 0.4 and 0.6.
 set -u
-cd /work/exp/lqr-more
-bin=/work/exp/lqr-more/smode-f4257dd
-closed=/work/main/docs/results/smode-readings/closed/closed.sh
+: "${EXP:?set EXP to the directory the runs were made in}"
+: "${REPO:?set REPO to the repository root}"
+cd $EXP/lqr-more
+bin=$EXP/lqr-more/smode-f4257dd
+closed=$REPO/docs/results/smode-readings/closed/closed.sh
 mkdir -p closed
 for l in 0.2 0.4 0.6; do
   rm -rf links$l; mkdir -p links$l
-  for d in /work/exp/lqr-smooth/ablation-lqr-smoothing/runs/*-noise$l-s* out-*/ablation-lqr-smoothing/runs/*-noise$l-s*; do
+  for d in $EXP/lqr-smooth/ablation-lqr-smoothing/runs/*-noise$l-s* out-*/ablation-lqr-smoothing/runs/*-noise$l-s*; do
     n=$(basename $d)
-    case "$n" in mlp-noise*|smode-noise*) case "$d" in /work/exp/lqr-smooth/*) continue;; esac;; esac
+    case "$n" in mlp-noise*|smode-noise*) case "$d" in $EXP/lqr-smooth/*) continue;; esac;; esac
     src=$(readlink -f $d)
     pre=""; case "$d" in out-*) pre="$(echo $d | sed 's#^out-\([^/]*\)/.*#\1#')-";; esac
     ln -s "$src" links$l/$pre$n

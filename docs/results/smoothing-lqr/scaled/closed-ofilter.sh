@@ -3,12 +3,14 @@
 # first to run this there: python3 tools/tidy_runs.py unpack docs/results/smoothing-lqr docs/results/smoothing-lqr
 # The observation filter in training measured again with the meter that perturbs the raw
 # observation before the task's filter (the fix), at 0.2, 0.4 and 0.6.
-cd /work/exp/lqr-more
-bin=/work/exp/lqr-more/smode-meterfix
-closed=/work/main/docs/results/smode-readings/closed/closed.sh
+: "${EXP:?set EXP to the directory the runs were made in}"
+: "${REPO:?set REPO to the repository root}"
+cd $EXP/lqr-more
+bin=$EXP/lqr-more/smode-meterfix
+closed=$REPO/docs/results/smode-readings/closed/closed.sh
 for l in 0.2 0.4 0.6; do
   rm -rf oflinks$l; mkdir -p oflinks$l
-  for d in /work/exp/lqr-smooth/ablation-lqr-smoothing/runs/mlp-ofilter0.5-noise$l-s*; do
+  for d in $EXP/lqr-smooth/ablation-lqr-smoothing/runs/mlp-ofilter0.5-noise$l-s*; do
     ln -s "$d" oflinks$l/$(basename $d)
   done
   echo "closed ofilter $l start $(date -u +%T)" >> times.log

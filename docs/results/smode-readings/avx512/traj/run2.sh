@@ -2,9 +2,10 @@
 # The run directories under docs/results/smode-readings are kept packed (tools/tidy_runs.py); rebuild them
 # first to run this there: python3 tools/tidy_runs.py unpack docs/results/smode-readings docs/results/smode-readings
 # Every other seed of the targets' comparison (mlp and smode, seeds 0-9) retrained with an evaluation every 10k steps.
-cd /work/exp/traj32
-R=/work/exp/veh-ofilter/out/ablation-vehicle-dlc-smoothing/runs
-B=/work/exp/bin/smode-d91e71a
+: "${EXP:?set EXP to the directory the runs were made in}"
+cd $EXP/traj32
+R=$EXP/veh-ofilter/out/ablation-vehicle-dlc-smoothing/runs
+B=$EXP/bin/smode-d91e71a
 echo "all start $(date -u +%T)" >> times.txt
 for s in 0 1 2 3 4 5 6 7 8 9; do
   for v in mlp smode; do

@@ -1,7 +1,8 @@
 #!/bin/bash
 set -e
-B=/work/exp/bin/smode-0b4bc8a
-cd /work/exp/sine37s
+: "${EXP:?set EXP to the directory the runs were made in}"
+B=$EXP/bin/smode-0b4bc8a
+cd $EXP/sine37s
 while ! grep -q done times.txt 2>/dev/null; do sleep 15; done
 date -u +%T > post-times.txt
 # traces.sh loops over seeds 0..N-1: trace seeds 5-9 directly, as it does.

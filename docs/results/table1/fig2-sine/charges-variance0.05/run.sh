@@ -4,8 +4,9 @@
 # Fig. 2's sine curve at std 0.2236 (the text's "variance 0.05" read literally) under both loop
 # charges (λ_L = λ_M = 10, both nets alike): vehicle-sine, seeds 0-4, 200k steps; two runs at a
 # time (a queue); then smode eval (20 episodes) with and without noise.
-B=/work/exp/bin/smode-0b4bc8a
-cd /work/exp/sine37cv
+: "${EXP:?set EXP to the directory the runs were made in}"
+B=$EXP/bin/smode-0b4bc8a
+cd $EXP/sine37cv
 one() { # net seed
   local n=$1 s=$2 name=$1-s$2
   [ -f $name/eval/gaussian-0.2236/eval.csv ] && return

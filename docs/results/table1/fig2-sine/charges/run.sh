@@ -3,9 +3,10 @@
 # first to run this there: python3 tools/tidy_runs.py unpack docs/results/table1 docs/results/table1
 # Fig. 2's sine curve under both loop charges (λ_L = λ_M = 10, both nets alike): vehicle-sine,
 # Gaussian 0.05, seeds 0-4, 200k steps; two runs at a time (a queue); then smode eval (20 episodes).
-B=/work/exp/bin/smode-0b4bc8a
-cd /work/exp/sine36c
-while ! grep -q done /work/exp/sine36/times.txt 2>/dev/null; do sleep 20; done
+: "${EXP:?set EXP to the directory the runs were made in}"
+B=$EXP/bin/smode-0b4bc8a
+cd $EXP/sine36c
+while ! grep -q done $EXP/sine36/times.txt 2>/dev/null; do sleep 20; done
 one() { # net seed
   local n=$1 s=$2 name=$1-s$2
   [ -f $name/eval/gaussian-0.05/eval.csv ] && return

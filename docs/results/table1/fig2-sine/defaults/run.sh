@@ -3,8 +3,9 @@
 # first to run this there: python3 tools/tidy_runs.py unpack docs/results/table1 docs/results/table1
 # Fig. 2's sine curve: vehicle-sine, MLP and SmODE under smode's defaults, Gaussian 0.05,
 # seeds 0-4, 200k steps (the built-in scenario), two runs at a time; then smode eval (20 episodes).
-B=/work/exp/bin/smode-0b4bc8a
-cd /work/exp/sine36
+: "${EXP:?set EXP to the directory the runs were made in}"
+B=$EXP/bin/smode-0b4bc8a
+cd $EXP/sine36
 one() { # net seed
   local n=$1 s=$2 name=$1-s$2
   [ -f $name/eval/gaussian-0.05/eval.csv ] && return

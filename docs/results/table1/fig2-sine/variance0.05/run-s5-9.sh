@@ -5,12 +5,13 @@
 # under both loop charges (λ_L = λ_M = 10, both nets alike) into charges/, then under the
 # defaults into defaults/; vehicle-sine, 200k steps; two runs at a time (a queue); then smode
 # eval (20 episodes) with and without noise.
-B=/work/exp/bin/smode-0b4bc8a
-cd /work/exp/sine37s
+: "${EXP:?set EXP to the directory the runs were made in}"
+B=$EXP/bin/smode-0b4bc8a
+cd $EXP/sine37s
 mkdir -p charges defaults
 one() { # protocol net seed
   local p=$1 n=$2 s=$3 name=$2-s$3
-  cd /work/exp/sine37s/$p
+  cd $EXP/sine37s/$p
   [ -f $name/eval/gaussian-0.2236/eval.csv ] && return
   rm -rf $name
   local extra=""

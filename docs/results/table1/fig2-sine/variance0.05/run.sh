@@ -4,8 +4,9 @@
 # Fig. 2's sine curve at the text's "Gaussian noise variance of 0.05" read literally (std
 # sqrt(0.05) = 0.2236), under smode's defaults for both nets: vehicle-sine, seeds 0-4, 200k steps,
 # two runs at a time (a queue); then smode eval (20 episodes) with and without noise.
-B=/work/exp/bin/smode-0b4bc8a
-cd /work/exp/sine36v
+: "${EXP:?set EXP to the directory the runs were made in}"
+B=$EXP/bin/smode-0b4bc8a
+cd $EXP/sine36v
 one() { # net seed
   local n=$1 s=$2 name=$1-s$2
   [ -f $name/eval/gaussian-0.2236/eval.csv ] && return

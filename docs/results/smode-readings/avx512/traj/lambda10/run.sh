@@ -2,9 +2,10 @@
 # The run directories under docs/results/smode-readings are kept packed (tools/tidy_runs.py); rebuild them
 # first to run this there: python3 tools/tidy_runs.py unpack docs/results/smode-readings docs/results/smode-readings
 # Both loop charges at lambda_L = lambda_M = 10 (the ten-seed grid, AVX-512 path), mlp and smode at Gaussian 0.2, seeds 0-9, retrained with an evaluation every 10k steps.
-cd /work/exp/traj32l10
-R=/work/exp/sweep/out-10-ten/ablation-vehicle-dlc-smoothing/runs
-B=/work/exp/bin/smode-d91e71a
+: "${EXP:?set EXP to the directory the runs were made in}"
+cd $EXP/traj32l10
+R=$EXP/sweep/out-10-ten/ablation-vehicle-dlc-smoothing/runs
+B=$EXP/bin/smode-d91e71a
 echo "start $(date -u +%T)" > times.txt
 for s in 0 1 2 3 4 5 6 7 8 9; do
   for v in mlp smode; do
