@@ -12,6 +12,7 @@ use rand_chacha::ChaCha12Rng;
 use crate::Result;
 use crate::envs::{Env, NoisyEnv};
 use crate::nets::retention::{LayerRetention, RetentionMeter};
+use crate::nets::sensitivity::SensitivityProbe;
 use crate::nets::{Actor, Head};
 
 /// Mean and population standard deviation.
@@ -218,6 +219,26 @@ pub fn evaluate_policy(
         } else if !carry {
             policy.zero_state();
         }
+        policy.act(obs)
+    })
+}
+
+/// [`evaluate`] (state carried), recording what the actor read at every step in `probe`, for
+/// the observation sensitivity ([`SensitivityProbe::sensitivity`]). The rollout is
+/// [`evaluate`]'s, step for step.
+pub fn evaluate_probed(
+    actor: &dyn Actor,
+    env: &mut NoisyEnv,
+    n: usize,
+    rng: &mut ChaCha12Rng,
+    probe: &mut SensitivityProbe,
+) -> Result<Evaluation> {
+    let mut policy = Policy::new(actor);
+    run_episodes(env, n, rng, &mut |obs, _true_state, start| {
+        if start {
+            policy.reset();
+        }
+        probe.record(obs, policy.state())?;
         policy.act(obs)
     })
 }

@@ -150,6 +150,8 @@ pub const SEED_EVAL_ENV: u64 = 6;
 pub const SEED_EVAL_NOISE: u64 = 7;
 /// Noise drawn inside updates (reparameterised actions, target smoothing, rollout noise).
 pub const SEED_UPDATE_NOISE: u64 = 8;
+/// The observation offsets of the evaluation's sensitivity probe.
+pub const SEED_EVAL_PROBE: u64 = 9;
 
 /// Derive independent seeds for separate purposes (weights, env, noise, buffer) from one run seed.
 pub fn sub_seed(seed: u64, purpose: u64) -> u64 {

@@ -387,6 +387,75 @@ fn smoke_every_algorithm_with_every_net() {
     );
 }
 
+/// A SmODE actor driven into a shutdown on purpose (eq. 16's λ at 1e3, where the penalty
+/// outweighs the actor loss and closes the synapses within a few hundred updates) is warned of
+/// once, naming the setting to change, also under --quiet; the same run at λ = 0 stays quiet.
+/// progress.csv records the observation sensitivity the warning reads.
+#[test]
+fn an_actor_that_stops_reading_its_observation_is_warned_of_once() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("runs");
+    let scen = root().join("scenarios/ci-smoke-walker2d.yaml");
+    let run = |lambda: &str, name: &str| {
+        let l1 = format!("nets.smode.lambda1={lambda}");
+        let l2 = format!("nets.smode.lambda2={lambda}");
+        let args = [
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+            "train",
+            "--scenario",
+            scen.to_str().unwrap(),
+            "--net",
+            "smode",
+            "--steps",
+            "3000",
+            "--set",
+            "dsac.env_steps_per_update=1",
+            "--set",
+            "eval.interval=500",
+            "--set",
+            "eval.episodes=2",
+            "--set",
+            &l1,
+            "--set",
+            &l2,
+            "--name",
+            name,
+        ];
+        let o = smode(&args, tmp.path());
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let (header, rows) = read_csv(&out.join(name).join("progress.csv"));
+        assert!(
+            header.iter().any(|h| h == "eval_obs_sensitivity"),
+            "{header:?}"
+        );
+        let s: Vec<f64> = rows
+            .iter()
+            .map(|r| num(r, "eval_obs_sensitivity"))
+            .collect();
+        (String::from_utf8_lossy(&o.stderr).into_owned(), s)
+    };
+    let (stderr, s) = run("1e3", "absurd");
+    let warnings: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.contains("stopped reading its observation"))
+        .collect();
+    assert_eq!(warnings.len(), 1, "stderr: {stderr}");
+    assert!(
+        warnings[0].contains("nets.smode.lambda1") && warnings[0].contains("eval_obs_sensitivity"),
+        "{}",
+        warnings[0]
+    );
+    assert!(*s.last().unwrap() < 1e-5, "sensitivity {s:?}");
+    let (stderr, s) = run("0", "unpenalised");
+    assert!(
+        !stderr.contains("stopped reading"),
+        "λ = 0 warned: {stderr} (sensitivity {s:?})"
+    );
+    assert!(s.iter().all(|&v| v > 1e-5), "sensitivity {s:?}");
+}
+
 /// `smode train --env walker2d --net smode` starts from scenarios/walker2d-dsac.yaml.
 #[test]
 fn walker2d_builtin_scenario_is_the_paper_dsac_setup() {

@@ -718,6 +718,50 @@ fn resume_keeps_a_progress_csv_without_the_stateless_columns() {
     assert!(lines[3].starts_with("600,"), "{after}");
 }
 
+/// A progress.csv written before the observation-sensitivity column existed (with or without
+/// the stateless columns) resumes in its own layout: the old rows stay as they were and the new
+/// rows have the old columns.
+#[test]
+fn resume_keeps_a_progress_csv_without_the_sensitivity_column() {
+    for drop_stateless in [false, true] {
+        let tmp = tempfile::tempdir().unwrap();
+        let cwd = tmp.path();
+        short_smode_run(cwd);
+        let csv = cwd.join("runs/r/progress.csv");
+        let text = std::fs::read_to_string(&csv).unwrap();
+        let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+        let n = header.len();
+        let k = header
+            .iter()
+            .position(|&h| h == "eval_obs_sensitivity")
+            .expect("the sensitivity column");
+        let keep = |i: usize| i != k && !(drop_stateless && i >= n - 4);
+        let old: String = text
+            .lines()
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                let kept: Vec<&str> = (0..n).filter(|&i| keep(i)).map(|i| f[i]).collect();
+                kept.join(",") + "\n"
+            })
+            .collect();
+        std::fs::write(&csv, &old).unwrap();
+        let o = smode(
+            &[
+                "--out", "runs", "--quiet", "train", "--resume", "runs/r", "--steps", "600",
+            ],
+            cwd,
+        );
+        ok(&o, "resume of a run without the sensitivity column");
+        let after = std::fs::read_to_string(&csv).unwrap();
+        assert!(after.starts_with(&old), "the old rows changed:\n{after}");
+        let lines: Vec<&str> = after.lines().collect();
+        let width = old.lines().next().unwrap().split(',').count();
+        assert_eq!(lines.len(), 4, "{after}");
+        assert_eq!(lines[3].split(',').count(), width, "{after}");
+        assert!(lines[3].starts_with("600,"), "{after}");
+    }
+}
+
 /// The same seed reproduces the first 10k steps of progress.csv (one thread)
 /// on Walker2d with DSAC-T: updates start at step 1000 so most of the 10k steps train.
 #[test]

@@ -12,6 +12,7 @@ pub mod lipsnet_pp;
 pub mod ltc;
 pub mod mlp;
 pub mod retention;
+pub mod sensitivity;
 pub mod smode;
 
 use candle_nn::VarBuilder;

@@ -12,11 +12,12 @@ use rand_chacha::ChaCha12Rng;
 
 use crate::algos::metrics::Metrics;
 use crate::checkpoint::{self, Header};
-use crate::envs::NoisyEnv;
-use crate::metrics::{Evaluation, evaluate_with};
+use crate::envs::{Env, NoisyEnv};
+use crate::metrics::{Evaluation, evaluate_probed, evaluate_with};
 use crate::nets::Actor;
 use crate::nets::kernels::{compute_threads, matmul_kernels};
-use crate::params::{SEED_EVAL_ENV, SEED_EVAL_NOISE, sub_seed};
+use crate::nets::sensitivity::{SHUTDOWN_SENSITIVITY, SensitivityProbe, shutdown_advice};
+use crate::params::{SEED_EVAL_ENV, SEED_EVAL_NOISE, SEED_EVAL_PROBE, sub_seed};
 use crate::rundir::{CHECKPOINT_DIR, PROGRESS_FILE, write_atomic};
 use crate::scenario::Scenario;
 use crate::{Error, Result};
@@ -38,6 +39,10 @@ const EVAL_COLUMNS: [&str; 4] = [
     "eval_fluctuation",
     "eval_fluctuation_std",
 ];
+
+/// progress.csv's observation sensitivity of the carried evaluation (docs/metrics.md), after the
+/// evaluation columns; files written before it existed keep their layout on resume.
+pub const SENSITIVITY_COLUMN: &str = "eval_obs_sensitivity";
 
 /// progress.csv's extra columns for nets with an ODE state ([`crate::scenario::EvalConfig`]).
 pub const STATELESS_COLUMNS: [&str; 4] = [
@@ -82,13 +87,18 @@ pub struct ProgressLog {
     metric_names: Vec<&'static str>,
     /// The rows carry the four `*_stateless` evaluation columns.
     stateless: bool,
+    /// The rows carry [`SENSITIVITY_COLUMN`].
+    sensitivity: bool,
 }
 
 impl ProgressLog {
-    fn header(metric_names: &[&str], stateless: bool) -> String {
+    fn header(metric_names: &[&str], stateless: bool, sensitivity: bool) -> String {
         let mut header: Vec<&str> = COUNTER_COLUMNS.to_vec();
         header.extend_from_slice(metric_names);
         header.extend_from_slice(&EVAL_COLUMNS);
+        if sensitivity {
+            header.push(SENSITIVITY_COLUMN);
+        }
         if stateless {
             header.extend_from_slice(&STATELESS_COLUMNS);
         }
@@ -99,15 +109,17 @@ impl ProgressLog {
     pub fn new(dir: &Path, metric_names: Vec<&'static str>, stateless: bool) -> Self {
         ProgressLog {
             path: dir.join(PROGRESS_FILE),
-            rows: vec![Self::header(&metric_names, stateless)],
+            rows: vec![Self::header(&metric_names, stateless, true)],
             metric_names,
             stateless,
+            sensitivity: true,
         }
     }
 
     /// The rows of an interrupted run up to `step`; later rows (evaluated after the checkpoint
     /// the run resumes from) are dropped, so no step appears twice. A file written with or
-    /// without the stateless columns keeps its own layout (runs from before they existed resume).
+    /// without the stateless columns or the sensitivity column keeps its own layout (runs from
+    /// before they existed resume).
     /// `due`: the evaluations the run made before `step`, so the rows the file must hold.
     pub fn resume(&mut self, step: u64, due: EvalsDue) -> Result<()> {
         let expect_rows = due.first_before(step).is_some();
@@ -140,13 +152,22 @@ impl ProgressLog {
         if let Some(first) = lines.next()
             && first != self.rows[0]
         {
-            if first != Self::header(&self.metric_names, !self.stateless) {
+            let layouts = [
+                (self.stateless, false),
+                (!self.stateless, true),
+                (!self.stateless, false),
+            ];
+            let Some(&(stateless, sensitivity)) = layouts
+                .iter()
+                .find(|&&(st, se)| first == Self::header(&self.metric_names, st, se))
+            else {
                 return Err(damaged(
                     "has another header than this run writes (another algorithm's, or damaged)"
                         .into(),
                 ));
-            }
-            self.stateless = !self.stateless;
+            };
+            self.stateless = stateless;
+            self.sensitivity = sensitivity;
             self.rows[0] = first.to_string();
         }
         let columns = self.rows[0].split(',').count();
@@ -248,6 +269,8 @@ pub struct Recorder {
     best_tar: f64,
     last_tar: f64,
     last_fluct: f64,
+    /// The shutdown warning was printed (once per process).
+    warned_shutdown: bool,
 }
 
 impl Recorder {
@@ -269,6 +292,7 @@ impl Recorder {
             best_tar: f64::NEG_INFINITY,
             last_tar: f64::NAN,
             last_fluct: f64::NAN,
+            warned_shutdown: false,
         }
     }
 
@@ -357,7 +381,8 @@ impl Recorder {
         tensors: &HashMap<String, Tensor>,
         eval_env: &mut NoisyEnv,
     ) -> Result<()> {
-        let ev = seeded_evaluation(sc, actor, eval_env, true)?;
+        let mut probe = SensitivityProbe::new(eval_env.obs_dim(), actor.state_dim());
+        let ev = probed_evaluation(sc, actor, eval_env, &mut probe)?;
         if !ev.tar.is_finite() {
             return Err(Error::Diverged(format!(
                 "the evaluation return became {} at step {}; the last good checkpoint is in {}",
@@ -375,6 +400,11 @@ impl Recorder {
                 .map(|n| fmt(metrics.get(n).unwrap_or(f64::NAN))),
         );
         row.extend(eval_fields(&ev));
+        let sensitivity = probe.sensitivity(actor, sub_seed(sc.seed, SEED_EVAL_PROBE))?;
+        if self.log.sensitivity {
+            row.push(fmt(sensitivity));
+        }
+        self.warn_on_shutdown(sc, c, sensitivity);
         if self.log.stateless {
             // The same episodes (seeds), so the two columns differ only by the state protocol.
             row.extend(eval_fields(&seeded_evaluation(sc, actor, eval_env, false)?));
@@ -393,6 +423,23 @@ impl Recorder {
         Ok(())
     }
 
+    /// Say once, on stderr, that the actor has stopped reading its observation, and what to
+    /// change. Only once updates have begun: a freshly initialised SmODE actor reads its input
+    /// only weakly, and what the warning is about is what training did to it. Printed under
+    /// `--quiet` too: it says the run is failing, not how far it is.
+    fn warn_on_shutdown(&mut self, sc: &Scenario, c: &Counters, sensitivity: f64) {
+        if self.warned_shutdown || c.updates == 0 || !(sensitivity < SHUTDOWN_SENSITIVITY) {
+            return;
+        }
+        let step = c.step;
+        self.warned_shutdown = true;
+        eprintln!(
+            "smode: warning: at step {step} the {} actor stopped reading its observation (observation sensitivity {sensitivity:.2e} < {SHUTDOWN_SENSITIVITY:.0e}: its action is the same whatever it observes; column {SENSITIVITY_COLUMN} of progress.csv); {}",
+            sc.net,
+            shutdown_advice(sc.net)
+        );
+    }
+
     fn counter_fields(&self, c: &Counters) -> Vec<String> {
         vec![
             c.step.to_string(),
@@ -403,6 +450,18 @@ impl Recorder {
             fmt(c.last_return),
         ]
     }
+}
+
+/// [`seeded_evaluation`] with the state carried, recording what the actor read in `probe`.
+fn probed_evaluation(
+    sc: &Scenario,
+    actor: &dyn Actor,
+    eval_env: &mut NoisyEnv,
+    probe: &mut SensitivityProbe,
+) -> Result<Evaluation> {
+    let mut rng = ChaCha12Rng::seed_from_u64(sub_seed(sc.seed, SEED_EVAL_ENV));
+    eval_env.reseed_noise(sub_seed(sc.seed, SEED_EVAL_NOISE));
+    evaluate_probed(actor, eval_env, sc.eval.episodes, &mut rng, probe)
 }
 
 /// The run's evaluation episodes (the same seeds every time), with the recurrent state carried
