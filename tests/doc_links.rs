@@ -74,10 +74,10 @@ fn targets(text: &str) -> Vec<String> {
     }
     for line in text.lines() {
         let l = line.trim_start();
-        if l.starts_with('[') {
-            if let Some(at) = l.find("]: ") {
-                out.push(l[at + 3..].to_string());
-            }
+        if l.starts_with('[')
+            && let Some(at) = l.find("]: ")
+        {
+            out.push(l[at + 3..].to_string());
         }
     }
     for (i, _) in text.match_indices("src=\"") {
