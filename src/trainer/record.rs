@@ -428,7 +428,9 @@ impl Recorder {
     /// only weakly, and what the warning is about is what training did to it. Printed under
     /// `--quiet` too: it says the run is failing, not how far it is.
     fn warn_on_shutdown(&mut self, sc: &Scenario, c: &Counters, sensitivity: f64) {
-        if self.warned_shutdown || c.updates == 0 || !(sensitivity < SHUTDOWN_SENSITIVITY) {
+        // NaN (no step measured) is no evidence either way.
+        let quiet = sensitivity.is_nan() || sensitivity >= SHUTDOWN_SENSITIVITY;
+        if self.warned_shutdown || c.updates == 0 || quiet {
             return;
         }
         let step = c.step;
