@@ -1,7 +1,7 @@
 //! Environment throughput, random actions:
 //!   env_steps_per_s episodes <task> <m>     smode's `Env::step` as training uses it (one thread),
 //!                                           resetting on termination/truncation (what
-//!                                           ../shared/bench/gym_steps.py measures)
+//!                                           tools/bench/gym_steps.py measures)
 //!   env_steps_per_s smode <task> <m>        `MjEnv::step_raw` (reward, termination, observation,
 //!                                           fault checks) on a prerecorded trajectory
 //!   env_steps_per_s raw <task> <m>          a bare mujoco-rs loop on the same trajectory: write
@@ -13,7 +13,7 @@
 //! noise, drawn once beforehand), the same actions, resets at the same steps (every episode
 //! length, whatever the robot does); the bench checks the final states agree bit for bit, so
 //! the difference between the two lines is the wrapper's cost and nothing else.
-//! Run: cargo bench --bench envs      (compare: python3 ../shared/bench/gym_steps.py --env Walker2d-v5)
+//! Run: cargo bench --bench envs      (compare: python3 tools/bench/gym_steps.py --env Walker2d-v5)
 
 use std::time::Instant;
 

@@ -6,6 +6,8 @@
 //!   update_gflops dsac <net>@<obs>x<act> threads=<n> <matmul GFLOP / median s>
 //!   update_mflop dsac <net>@<obs>x<act> <matmul MFLOP of one update>
 //!   gemm_ceiling_gflops dsac <obs>x<act> threads=<n> <GFLOPS>
+//!   gemm_ceiling_interleaved_gflops dsac <net>@<obs>x<act> threads=<n> <GFLOPS>
+//!   update_ceiling_share dsac <net>@<obs>x<act> threads=<n> <update GFLOPS / ceiling GFLOPS>
 //!
 //! FLOPs count the update's matrix products, 2·m·n·k each, averaged over the policy delay of 2
 //! (the actor steps every second update): the target actor and target critics forward; the
@@ -17,16 +19,21 @@
 //!
 //! The ceiling runs exactly these matrix products back to back through gemm, on `threads`
 //! threads the way the update can use them (the two critics' products side by side, the actor's
-//! with gemm's own threading): this machine's practical limit for the update's arithmetic.
+//! with gemm's own threading): this machine's practical limit for the update's arithmetic. It
+//! runs once before the updates (`gemm_ceiling_gflops`) and once after every timed update
+//! (`gemm_ceiling_interleaved_gflops`, the median of those passes); `update_ceiling_share` is the
+//! median over the updates of (update GFLOPS ÷ the ceiling pass right after it), the figure that
+//! stays comparable on a machine whose speed changes while the bench runs.
 //!
 //! With SMODE_BENCH_PYTHON set to a Python that has PyTorch, the bench also runs
-//! ../shared/bench/torch_update.py at Walker2d sizes with each thread count, in the same
+//! tools/bench/torch_update.py at Walker2d sizes with each thread count, in the same
 //! invocation, and prints the ratio of each smode update to PyTorch's best (fastest) time:
 //!   torch_update_ms threads=<n> <ms>
 //!   update_vs_torch_best dsac <net>@17x6 threads=<n> <ratio>
 //!
 //! Run: cargo bench --bench update
 //! SMODE_BENCH_NETS=mlp,smode picks actors; SMODE_BENCH_THREADS=1 picks thread counts;
+//! SMODE_BENCH_SIZES=walker2d (or humanoid) picks the sizes;
 //! SMODE_BENCH_ITERS sets the updates per row (30); SMODE_PLAIN_KERNELS=1 runs the plain ops.
 
 use std::time::Instant;
@@ -133,48 +140,65 @@ fn run_mm(m: &Mm, bufs: &mut (Vec<f32>, Vec<f32>, Vec<f32>), par: Parallelism) {
     }
 }
 
-/// GFLOPS of the update's products run back to back (the fractional counts rounded up to
-/// whole products per two updates, i.e. two updates' worth).
-fn ceiling(p: &[Mm], threads: usize, reps: usize) -> f64 {
-    let big = 1 << 20;
-    let mk = || (vec![0.5f32; big], vec![0.25f32; big], vec![0f32; big]);
-    let (mut t0, mut t1) = (mk(), mk());
-    let mut total = 0.0;
-    let mut times = Vec::new();
-    for r in 0..reps + 2 {
+/// The update's products run back to back (the fractional counts rounded up to whole products
+/// per two updates, i.e. two updates' worth), on buffers allocated once.
+struct Ceiling<'a> {
+    p: &'a [Mm],
+    threads: usize,
+    bufs: [(Vec<f32>, Vec<f32>, Vec<f32>); 2],
+}
+
+impl<'a> Ceiling<'a> {
+    fn new(p: &'a [Mm], threads: usize) -> Self {
+        let big = 1 << 20;
+        let mk = || (vec![0.5f32; big], vec![0.25f32; big], vec![0f32; big]);
+        Ceiling {
+            p,
+            threads,
+            bufs: [mk(), mk()],
+        }
+    }
+
+    /// GFLOPS of one pass.
+    fn rep(&mut self) -> f64 {
+        let [t0, t1] = &mut self.bufs;
         let start = Instant::now();
         let mut work = 0.0;
-        for m in p {
+        for m in self.p {
             let n = (m.count * 2.0).round() as usize;
             for _ in 0..n {
                 if m.pair {
-                    if threads > 1 {
+                    if self.threads > 1 {
                         rayon::join(
-                            || run_mm(m, &mut t0, Parallelism::None),
-                            || run_mm(m, &mut t1, Parallelism::None),
+                            || run_mm(m, &mut *t0, Parallelism::None),
+                            || run_mm(m, &mut *t1, Parallelism::None),
                         );
                     } else {
-                        run_mm(m, &mut t0, Parallelism::None);
-                        run_mm(m, &mut t1, Parallelism::None);
+                        run_mm(m, &mut *t0, Parallelism::None);
+                        run_mm(m, &mut *t1, Parallelism::None);
                     }
                     work += 4.0 * (m.m * m.n * m.k) as f64;
                 } else {
-                    let par = if threads > 1 {
-                        Parallelism::Rayon(threads)
+                    let par = if self.threads > 1 {
+                        Parallelism::Rayon(self.threads)
                     } else {
                         Parallelism::None
                     };
-                    run_mm(m, &mut t0, par);
+                    run_mm(m, &mut *t0, par);
                     work += 2.0 * (m.m * m.n * m.k) as f64;
                 }
             }
         }
-        if r >= 2 {
-            times.push(start.elapsed().as_secs_f64());
-            total = work;
-        }
+        work / start.elapsed().as_secs_f64() / 1e9
     }
-    total / median(times) / 1e9
+}
+
+/// Median GFLOPS of `reps` passes after two warm-up passes.
+fn ceiling(p: &[Mm], threads: usize, reps: usize) -> f64 {
+    let mut c = Ceiling::new(p, threads);
+    c.rep();
+    c.rep();
+    median((0..reps).map(|_| c.rep()).collect())
 }
 
 /// PyTorch's reference update at Walker2d sizes with each thread count (printed); its best
@@ -183,10 +207,7 @@ fn torch_times(python: &str, threads: &[usize]) -> anyhow::Result<Option<f64>> {
     if python.is_empty() {
         return Ok(None);
     }
-    let script = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../shared/bench/torch_update.py"
-    );
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tools/bench/torch_update.py");
     let mut best = f64::INFINITY;
     for &n in threads {
         let out = std::process::Command::new(python)
@@ -244,8 +265,14 @@ fn main() -> anyhow::Result<()> {
         .build_global()?;
     let only = env_list("SMODE_BENCH_NETS");
     let torch_best = torch_times(&env_list("SMODE_BENCH_PYTHON"), &thread_counts)?;
-    for (obs_dim, act_dim, neurons) in [(17usize, 6usize, [10usize, 6, 6]), (348, 17, [20, 17, 17])]
-    {
+    let sizes = env_list("SMODE_BENCH_SIZES");
+    for (name, obs_dim, act_dim, neurons) in [
+        ("walker2d", 17usize, 6usize, [10usize, 6, 6]),
+        ("humanoid", 348, 17, [20, 17, 17]),
+    ] {
+        if !sizes.is_empty() && !sizes.split(',').any(|n| n == name) {
+            continue;
+        }
         let mut nets = NetsConfig::default();
         nets.mlp.hidden = vec![256, 256, 256];
         nets.smode.input_hidden = vec![256, 256, 256];
@@ -272,12 +299,20 @@ fn main() -> anyhow::Result<()> {
                 let cfg = DsacConfig::default();
                 let mut agent = Dsac::new(&cfg, net.parse()?, &nets, obs_dim, act_dim, 0, 1)?;
                 let b = batch(256, obs_dim, act_dim)?;
-                let mut times = Vec::new();
+                // Each update is followed by one pass of the ceiling's products, so that both
+                // see the machine in the same state (shared machines change speed by the
+                // minute); the share is the median of the per-pair ratios.
+                let mut ceil = Ceiling::new(&products, threads);
+                let (mut times, mut ceils, mut shares) = (Vec::new(), Vec::new(), Vec::new());
                 for i in 0..iters + 4 {
                     let t = Instant::now();
                     agent.update(&b)?;
+                    let t = t.elapsed().as_secs_f64();
+                    let c = ceil.rep();
                     if i >= 4 {
-                        times.push(t.elapsed().as_secs_f64());
+                        times.push(t);
+                        ceils.push(c);
+                        shares.push(work / t / 1e9 / c);
                     }
                 }
                 let t = median(times);
@@ -285,6 +320,14 @@ fn main() -> anyhow::Result<()> {
                 println!(
                     "update_gflops dsac {id} threads={threads} {:.1}",
                     work / t / 1e9
+                );
+                println!(
+                    "gemm_ceiling_interleaved_gflops dsac {id} threads={threads} {:.1}",
+                    median(ceils)
+                );
+                println!(
+                    "update_ceiling_share dsac {id} threads={threads} {:.3}",
+                    median(shares)
                 );
                 if let (Some(best), 17) = (torch_best, obs_dim) {
                     println!(
