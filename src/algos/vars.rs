@@ -10,6 +10,7 @@ use std::collections::HashMap;
 use candle_core::{DType, Device, Tensor};
 use candle_nn::VarMap;
 
+use crate::nets::kernels;
 use crate::optim::Adam;
 use crate::{Error, Result};
 
@@ -26,12 +27,12 @@ pub fn soft_update(vars: &VarMap, src: &str, dst: &str, tau: f64) -> candle_core
         let Some(t) = data.get(&tname) else {
             candle_core::bail!("no target variable {tname}")
         };
-        let new = if tau == 1.0 {
-            v.as_tensor().copy()?
-        } else {
-            ((t.as_tensor() * (1.0 - tau))? + (v.as_tensor() * tau)?)?
-        };
-        t.set(&new)?;
+        if tau == 1.0 {
+            t.set(&v.as_tensor().copy()?)?;
+        } else if !(kernels::fused_enabled() && kernels::polyak(t.as_tensor(), v.as_tensor(), tau)?)
+        {
+            t.set(&((t.as_tensor() * (1.0 - tau))? + (v.as_tensor() * tau)?)?)?;
+        }
     }
     Ok(())
 }
@@ -73,7 +74,7 @@ pub fn save_adam(
     opt: &Adam,
     out: &mut HashMap<String, Tensor>,
 ) -> candle_core::Result<()> {
-    let (m, t) = opt.state();
+    let (m, t) = opt.state()?;
     for (k, v) in m {
         out.insert(format!("{prefix}{k}"), v);
     }

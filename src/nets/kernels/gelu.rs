@@ -59,6 +59,29 @@ multiversion! {
 }
 
 multiversion! {
+    /// In place y = x·Φ(x), with d = Φ(x) + x·φ(x) beside it: one exp serves both, so a layer
+    /// that will be differentiated pays for the transcendental part once (`linear`).
+    pub(super) fn gelu_fwd_deriv_f32(xy: &mut [f32], d: &mut [f32]) {
+        for (o, dv) in xy.iter_mut().zip(d.iter_mut()) {
+            let v = *o;
+            let (cdf, pdf) = normal_cdf_pdf_f32(v);
+            *o = v * cdf;
+            *dv = cdf + v * pdf;
+        }
+    }
+}
+
+multiversion! {
+    /// In place y = x·Φ(x).
+    pub(super) fn gelu_inplace_f32(xy: &mut [f32]) {
+        for o in xy.iter_mut() {
+            let v = *o;
+            *o = v * normal_cdf_pdf_f32(v).0;
+        }
+    }
+}
+
+multiversion! {
     /// d = Φ(x) + x·φ(x)
     pub(super) fn gelu_deriv_fwd_f32(x: &[f32], d: &mut [f32]) {
         for (o, &v) in d.iter_mut().zip(x) {

@@ -4,9 +4,10 @@
 //! candle runs a layer as matmul, broadcast bias add and activation, three ops with three
 //! zeroed [G, B, O] temporaries, and its matmul backward computes both operand gradients even
 //! when an operand is detached. Here:
-//! - forward: the bias row is copied into the output and gemm accumulates x·W onto it
-//!   (dst = dst + x·W), then σ is applied in place; the pre-activation z is kept only when a
-//!   backward can follow;
+//! - forward: the bias rows are written into the output and gemm accumulates x·W onto them
+//!   (dst = dst + x·W), then σ is applied in place. When a backward can follow, the same pass
+//!   also writes σ'(z) (for GELU one exp serves both), so the backward evaluates no activation
+//!   at all; an identity layer keeps nothing;
 //! - backward: g_z = g_y ⊙ σ'(z); ∂x = g_z·Wᵀ, ∂W = xᵀ·g_z, ∂b = Σ_B g_z, each computed only for
 //!   an operand that takes part in the graph (`track_op`): the actor's step through the frozen
 //!   critics gets ∂x alone, the critic loss on replayed (constant) inputs skips the first ∂x;
@@ -25,7 +26,7 @@ use std::sync::Mutex;
 use candle_core::{CpuStorage, CustomOp3, DType, Layout, Result, Shape, Storage, Tensor};
 use gemm::{Parallelism, gemm};
 
-use super::gelu::{gelu_bwd_f32, gelu_fwd_f32, normal_cdf_pdf_f64};
+use super::gelu::{gelu_fwd_deriv_f32, gelu_inplace_f32, normal_cdf_pdf_f64};
 
 /// The activation after the affine map (a kernel-local copy of `nets::layers::Activation`, plus
 /// the identity of an output layer).
@@ -73,12 +74,12 @@ fn linear_op(x: &Tensor, w: &Tensor, b: &Tensor, act: LinearAct, w_t: bool) -> R
             b.dims()
         );
     }
-    let keep_z = x.track_op() || w.track_op() || b.track_op();
+    let keep_deriv = x.track_op() || w.track_op() || b.track_op();
     let op = StackedLinear {
         act,
         w_t,
-        keep_z,
-        z: Mutex::new(None),
+        keep_deriv,
+        deriv: Mutex::new(None),
     };
     x.contiguous()?
         .apply_op3(&w.contiguous()?, &b.contiguous()?, op)
@@ -88,49 +89,80 @@ struct StackedLinear {
     act: LinearAct,
     /// w is [G, O, I].
     w_t: bool,
-    keep_z: bool,
-    /// The pre-activation of the forward, for σ' in the backward.
-    z: Mutex<Option<Tensor>>,
+    keep_deriv: bool,
+    /// σ'(z) of the forward's pre-activation z, for the backward (none for the identity).
+    deriv: Mutex<Option<Tensor>>,
 }
 
 /// What the two dtypes share: gemm, σ and σ' on slices.
 trait Elem: candle_core::WithDType + Copy + Send + Sync + 'static {
     const ZERO: Self;
     const ONE: Self;
-    fn act_fwd(act: LinearAct, z: &[Self], y: &mut [Self]);
-    /// g_z = g ⊙ σ'(z), given z and y = σ(z).
-    fn act_bwd(act: LinearAct, z: &[Self], y: &[Self], g: &[Self], gz: &mut [Self]);
+    /// zy ← σ(zy).
+    fn act_inplace(act: LinearAct, zy: &mut [Self]);
+    /// zy ← σ(zy) and d ← σ'(zy) in one pass (not called for the identity).
+    fn act_fwd_deriv(act: LinearAct, zy: &mut [Self], d: &mut [Self]);
+    /// g_z = g ⊙ σ'(z), given d = σ'(z) (ReLU selects, so that g's zeros keep their sign).
+    fn act_bwd(act: LinearAct, d: &[Self], g: &[Self], gz: &mut [Self]);
     fn plus(a: Self, b: Self) -> Self;
     fn to_storage(v: Vec<Self>) -> CpuStorage;
     fn slice(s: &CpuStorage) -> Result<&[Self]>;
 }
 
+/// The backward's shared step for both dtypes: ReLU selects, the others multiply.
+fn times_deriv<T: Elem + std::ops::Mul<Output = T> + PartialOrd>(
+    act: LinearAct,
+    d: &[T],
+    g: &[T],
+    gz: &mut [T],
+) {
+    match act {
+        LinearAct::Identity => gz.copy_from_slice(g),
+        LinearAct::Relu => {
+            for ((o, &dv), &gv) in gz.iter_mut().zip(d).zip(g) {
+                *o = if dv > T::ZERO { gv } else { T::ZERO };
+            }
+        }
+        LinearAct::Gelu | LinearAct::Tanh => {
+            for ((o, &dv), &gv) in gz.iter_mut().zip(d).zip(g) {
+                *o = gv * dv;
+            }
+        }
+    }
+}
+
 impl Elem for f32 {
     const ZERO: Self = 0.0;
     const ONE: Self = 1.0;
-    fn act_fwd(act: LinearAct, z: &[f32], y: &mut [f32]) {
+    fn act_inplace(act: LinearAct, zy: &mut [f32]) {
         match act {
-            LinearAct::Identity => y.copy_from_slice(z),
-            LinearAct::Relu => y.iter_mut().zip(z).for_each(|(o, &v)| *o = v.max(0.0)),
-            LinearAct::Gelu => gelu_fwd_f32(z, y),
-            LinearAct::Tanh => y.iter_mut().zip(z).for_each(|(o, &v)| *o = v.tanh()),
+            LinearAct::Identity => {}
+            LinearAct::Relu => zy.iter_mut().for_each(|v| *v = v.max(0.0)),
+            LinearAct::Gelu => gelu_inplace_f32(zy),
+            LinearAct::Tanh => zy.iter_mut().for_each(|v| *v = v.tanh()),
         }
     }
-    fn act_bwd(act: LinearAct, z: &[f32], y: &[f32], g: &[f32], gz: &mut [f32]) {
+    fn act_fwd_deriv(act: LinearAct, zy: &mut [f32], d: &mut [f32]) {
         match act {
-            LinearAct::Identity => gz.copy_from_slice(g),
+            LinearAct::Identity => d.fill(1.0),
             LinearAct::Relu => {
-                for ((o, &v), &gv) in gz.iter_mut().zip(z).zip(g) {
-                    *o = if v > 0.0 { gv } else { 0.0 };
+                for (v, dv) in zy.iter_mut().zip(d.iter_mut()) {
+                    *dv = if *v > 0.0 { 1.0 } else { 0.0 };
+                    *v = v.max(0.0);
                 }
             }
-            LinearAct::Gelu => gelu_bwd_f32(z, g, gz),
+            LinearAct::Gelu => gelu_fwd_deriv_f32(zy, d),
             LinearAct::Tanh => {
-                for ((o, &t), &gv) in gz.iter_mut().zip(y).zip(g) {
-                    *o = gv * (1.0 - t * t);
+                for (v, dv) in zy.iter_mut().zip(d.iter_mut()) {
+                    let t = v.tanh();
+                    *v = t;
+                    *dv = 1.0 - t * t;
                 }
             }
         }
+    }
+    fn act_bwd(act: LinearAct, d: &[f32], g: &[f32], gz: &mut [f32]) {
+        times_deriv(act, d, g, gz)
     }
     fn plus(a: f32, b: f32) -> f32 {
         a + b
@@ -146,35 +178,35 @@ impl Elem for f32 {
 impl Elem for f64 {
     const ZERO: Self = 0.0;
     const ONE: Self = 1.0;
-    fn act_fwd(act: LinearAct, z: &[f64], y: &mut [f64]) {
-        for (o, &v) in y.iter_mut().zip(z) {
-            *o = match act {
-                LinearAct::Identity => v,
+    fn act_inplace(act: LinearAct, zy: &mut [f64]) {
+        for v in zy.iter_mut() {
+            *v = match act {
+                LinearAct::Identity => *v,
                 LinearAct::Relu => v.max(0.0),
-                LinearAct::Gelu => v * normal_cdf_pdf_f64(v).0,
+                LinearAct::Gelu => *v * normal_cdf_pdf_f64(*v).0,
                 LinearAct::Tanh => v.tanh(),
             };
         }
     }
-    fn act_bwd(act: LinearAct, z: &[f64], y: &[f64], g: &[f64], gz: &mut [f64]) {
-        for (((o, &v), &t), &gv) in gz.iter_mut().zip(z).zip(y).zip(g) {
-            *o = gv
-                * match act {
-                    LinearAct::Identity => 1.0,
-                    LinearAct::Relu => {
-                        if v > 0.0 {
-                            1.0
-                        } else {
-                            0.0
-                        }
-                    }
-                    LinearAct::Gelu => {
-                        let (cdf, pdf) = normal_cdf_pdf_f64(v);
-                        cdf + v * pdf
-                    }
-                    LinearAct::Tanh => 1.0 - t * t,
-                };
+    fn act_fwd_deriv(act: LinearAct, zy: &mut [f64], d: &mut [f64]) {
+        for (v, dv) in zy.iter_mut().zip(d.iter_mut()) {
+            let z = *v;
+            (*v, *dv) = match act {
+                LinearAct::Identity => (z, 1.0),
+                LinearAct::Relu => (z.max(0.0), if z > 0.0 { 1.0 } else { 0.0 }),
+                LinearAct::Gelu => {
+                    let (cdf, pdf) = normal_cdf_pdf_f64(z);
+                    (z * cdf, cdf + z * pdf)
+                }
+                LinearAct::Tanh => {
+                    let t = z.tanh();
+                    (t, 1.0 - t * t)
+                }
+            };
         }
+    }
+    fn act_bwd(act: LinearAct, d: &[f64], g: &[f64], gz: &mut [f64]) {
+        times_deriv(act, d, g, gz)
     }
     fn plus(a: f64, b: f64) -> f64 {
         a + b
@@ -265,6 +297,7 @@ fn w_strides(i: usize, o: usize, w_t: bool) -> (usize, usize) {
     if w_t { (1, i) } else { (o, 1) }
 }
 
+/// y = σ(x·W + b), and σ'(x·W + b) when `keep_deriv` (and σ is not the identity).
 fn forward<T: Elem>(
     x: &[T],
     w: &[T],
@@ -272,19 +305,23 @@ fn forward<T: Elem>(
     (g, bs, i, o): (usize, usize, usize, usize),
     act: LinearAct,
     w_t: bool,
-) -> (Vec<T>, Vec<T>) {
-    let mut z = vec![T::ZERO; g * bs * o];
-    per_group(&mut z, g, |k, zk, par| {
+    keep_deriv: bool,
+) -> (Vec<T>, Option<Vec<T>>) {
+    // The bias rows are the initial value gemm accumulates onto (no zeroed buffer first).
+    let mut y = Vec::with_capacity(g * bs * o);
+    for k in 0..g {
         let bias = &b[k * o..(k + 1) * o];
-        for row in zk.chunks_mut(o) {
-            row.copy_from_slice(bias);
+        for _ in 0..bs {
+            y.extend_from_slice(bias);
         }
+    }
+    per_group(&mut y, g, |k, yk, par| {
         let (xk, wk) = (
             &x[k * bs * i..(k + 1) * bs * i],
             &w[k * i * o..(k + 1) * i * o],
         );
         mm(
-            zk,
+            yk,
             true,
             (bs, o, i),
             xk,
@@ -294,9 +331,14 @@ fn forward<T: Elem>(
             par,
         );
     });
-    let mut y = vec![T::ZERO; z.len()];
-    T::act_fwd(act, &z, &mut y);
-    (z, y)
+    if keep_deriv && act != LinearAct::Identity {
+        let mut d = vec![T::ZERO; y.len()];
+        T::act_fwd_deriv(act, &mut y, &mut d);
+        (y, Some(d))
+    } else {
+        T::act_inplace(act, &mut y);
+        (y, None)
+    }
 }
 
 impl CustomOp3 for StackedLinear {
@@ -327,10 +369,10 @@ impl CustomOp3 for StackedLinear {
             let x = part(T::slice(s[0])?, l[0])?;
             let w = part(T::slice(s[1])?, l[1])?;
             let b = part(T::slice(s[2])?, l[2])?;
-            let (z, y) = forward(x, w, b, dims, op.act, op.w_t);
-            if op.keep_z {
-                let zt = Tensor::from_vec(z, shape, &candle_core::Device::Cpu)?;
-                *op.z.lock().expect("z lock") = Some(zt);
+            let (y, d) = forward(x, w, b, dims, op.act, op.w_t, op.keep_deriv);
+            if let Some(d) = d {
+                let dt = Tensor::from_vec(d, shape, &candle_core::Device::Cpu)?;
+                *op.deriv.lock().expect("deriv lock") = Some(dt);
             }
             Ok(T::to_storage(y))
         }
@@ -352,18 +394,18 @@ impl CustomOp3 for StackedLinear {
         x: &Tensor,
         w: &Tensor,
         b: &Tensor,
-        res: &Tensor,
+        _res: &Tensor,
         grad: &Tensor,
     ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let z = self.z.lock().expect("z lock").clone();
-        let Some(z) = z else {
+        let d = self.deriv.lock().expect("deriv lock").clone();
+        if d.is_none() && self.act != LinearAct::Identity {
             candle_core::bail!("stacked_linear: backward through a forward that kept no state");
-        };
+        }
         let grad = grad.contiguous()?;
         let want = [x.track_op(), w.track_op(), b.track_op()];
         match x.dtype() {
-            DType::F32 => backward::<f32>(self.act, self.w_t, [x, w, &z, res, &grad], want),
-            DType::F64 => backward::<f64>(self.act, self.w_t, [x, w, &z, res, &grad], want),
+            DType::F32 => backward::<f32>(self.act, self.w_t, [x, w, &grad], d.as_ref(), want),
+            DType::F64 => backward::<f64>(self.act, self.w_t, [x, w, &grad], d.as_ref(), want),
             d => candle_core::bail!("stacked_linear: unsupported dtype {d:?}"),
         }
     }
@@ -377,22 +419,42 @@ fn part<'a, T>(v: &'a [T], l: &Layout) -> Result<&'a [T]> {
 }
 
 /// The three gradients of a [`StackedLinear`], each only where `want` asks for it.
-/// `t` = [x, w, z, y, grad_y].
+/// `t` = [x, w, grad_y]; `deriv`: σ'(z) (None for the identity).
 type Grads = (Option<Tensor>, Option<Tensor>, Option<Tensor>);
-fn backward<T: Elem>(act: LinearAct, w_t: bool, t: [&Tensor; 5], want: [bool; 3]) -> Result<Grads> {
+fn backward<T: Elem>(
+    act: LinearAct,
+    w_t: bool,
+    t: [&Tensor; 3],
+    deriv: Option<&Tensor>,
+    want: [bool; 3],
+) -> Result<Grads> {
     let (g, bs, i) = t[0].dims3()?;
-    let o = t[3].dims3()?.2;
-    let guards: Vec<_> = t.iter().map(|v| v.storage_and_layout()).collect();
-    let mut sl: Vec<&[T]> = Vec::with_capacity(5);
+    let o = t[2].dims3()?.2;
+    let guards: Vec<_> = t
+        .iter()
+        .copied()
+        .chain(deriv)
+        .map(|v| v.storage_and_layout())
+        .collect();
+    let mut sl: Vec<&[T]> = Vec::with_capacity(4);
     for (s, l) in &guards {
         match &**s {
             Storage::Cpu(c) => sl.push(part(T::slice(c)?, l)?),
             _ => candle_core::bail!("stacked_linear runs on the CPU only"),
         }
     }
-    let (x, w, z, y, gy) = (sl[0], sl[1], sl[2], sl[3], sl[4]);
-    let mut gz = vec![T::ZERO; g * bs * o];
-    T::act_bwd(act, z, y, gy, &mut gz);
+    let (x, w, gy) = (sl[0], sl[1], sl[2]);
+    // The identity's g_z is g_y itself.
+    let gz_own;
+    let gz: &[T] = match sl.get(3) {
+        Some(d) => {
+            let mut v = vec![T::ZERO; g * bs * o];
+            T::act_bwd(act, d, gy, &mut v);
+            gz_own = v;
+            &gz_own
+        }
+        None => gy,
+    };
     let dev = candle_core::Device::Cpu;
     let gx = if want[0] {
         let mut gx = vec![T::ZERO; g * bs * i];

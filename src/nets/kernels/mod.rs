@@ -4,7 +4,8 @@
 //! One file per kernel; each file's doc says what it computes and from which equation:
 //!
 //! - `synaptic_drive`: the sigmoid-synapse drive S of the SmODE/LTC neuron (SmODE eq. 12/15);
-//! - `adam`: one Adam step per parameter in a single pass, bit-identical to the plain ops;
+//! - `adam`: one Adam step per parameter in place, bit-identical to the plain ops;
+//! - `polyak`: the soft target update in place, bit-identical to the plain ops;
 //! - `gelu`: the exact (erf) GELU with its backward, and its derivative σ′ as an op of its own
 //!   (LipsNet's Jacobian);
 //! - `linear`: stacked dense layers σ(x·W + b) (the twin critics) in one op each way, with only
@@ -21,6 +22,7 @@
 mod adam;
 mod gelu;
 mod linear;
+mod polyak;
 mod reversal_drive;
 mod shared;
 mod smode_ode;
@@ -30,6 +32,7 @@ mod synaptic_drive;
 pub use adam::{AdamConsts, adam_step};
 pub use gelu::{gelu, gelu_derivative};
 pub use linear::{LinearAct, dense, stacked_linear};
+pub use polyak::polyak;
 pub use reversal_drive::{reversal_drive, reversal_drive_reference};
 pub use shared::{compute_threads, fused_enabled, matmul_kernels, set_compute_threads};
 pub use smode_ode::smode_ode;
