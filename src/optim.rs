@@ -79,10 +79,14 @@ impl Adam {
                 step_size,
                 scale,
             };
-            if fused && fused_step(p.as_tensor(), g, &self.m[i], &self.v[i], h)? {
-                continue;
-            }
-            let (p_new, m, v) = plain_step(p.as_tensor(), g, &self.m[i], &self.v[i], h)?;
+            let fast = match fused {
+                true => fused_step(p.as_tensor(), g, &self.m[i], &self.v[i], h)?,
+                false => None,
+            };
+            let (p_new, m, v) = match fast {
+                Some(out) => out,
+                None => plain_step(p.as_tensor(), g, &self.m[i], &self.v[i], h)?,
+            };
             p.set(&p_new)?;
             self.m[i] = m;
             self.v[i] = v;
@@ -90,15 +94,14 @@ impl Adam {
         Ok(())
     }
 
-    /// Copies of the moments keyed `<param>.adam_m` / `<param>.adam_v`, plus the step count
-    /// (copies: the fused step updates the moments in place).
-    pub fn state(&self) -> candle_core::Result<(HashMap<String, Tensor>, u64)> {
+    /// Moments keyed `<param>.adam_m` / `<param>.adam_v`, plus the step count.
+    pub fn state(&self) -> (HashMap<String, Tensor>, u64) {
         let mut map = HashMap::new();
         for (i, (name, _)) in self.params.iter().enumerate() {
-            map.insert(format!("{name}.adam_m"), self.m[i].copy()?);
-            map.insert(format!("{name}.adam_v"), self.v[i].copy()?);
+            map.insert(format!("{name}.adam_m"), self.m[i].clone());
+            map.insert(format!("{name}.adam_v"), self.v[i].clone());
         }
-        Ok((map, self.t))
+        (map, self.t)
     }
 
     pub fn load_state(
@@ -121,10 +124,7 @@ impl Adam {
                         p.dims()
                     ));
                 }
-                // A copy of its own, as the fused step writes the moments in place.
-                *slot = x
-                    .copy()
-                    .map_err(|e| format!("optimiser state {key}: {e}"))?;
+                *slot = x.clone();
             }
         }
         self.t = t;
@@ -143,16 +143,15 @@ struct Hyper {
     scale: f64,
 }
 
-/// The step of [`Adam::step`] for one f32 parameter, in place on p, m and v
-/// (`kernels::adam_step`); `false` (nothing done) when the tensors are not f32 contiguous CPU
-/// tensors of one shape.
+/// The step of [`Adam::step`] for one f32 parameter in one pass (`kernels::adam_step`); `None`
+/// when the tensors are not f32 contiguous CPU tensors of one shape.
 fn fused_step(
     p: &Tensor,
     g: &Tensor,
     m: &Tensor,
     v: &Tensor,
     h: Hyper,
-) -> candle_core::Result<bool> {
+) -> candle_core::Result<Option<(Tensor, Tensor, Tensor)>> {
     let f = |x: f64| x as f32;
     let c = AdamConsts {
         scale: (h.scale != 1.0).then(|| f(h.scale)),
@@ -215,13 +214,10 @@ mod tests {
                 step_size: 3e-4 / (1.0 - 0.9f64.powi(step as i32)),
                 scale: if step % 2 == 0 { 0.37 } else { 1.0 },
             };
+            let fused = fused_step(&p, &g, &m, &v, h)
+                .unwrap()
+                .expect("f32 contiguous");
             let plain = plain_step(&p, &g, &m, &v, h).unwrap();
-            // In place on copies of the same values.
-            let fused = (p.copy().unwrap(), m.copy().unwrap(), v.copy().unwrap());
-            assert!(
-                fused_step(&fused.0, &g, &fused.1, &fused.2, h).unwrap(),
-                "f32 contiguous"
-            );
             let bits = |x: &Tensor| -> Vec<u32> {
                 x.to_vec1::<f32>()
                     .unwrap()

@@ -74,7 +74,7 @@ pub fn save_adam(
     opt: &Adam,
     out: &mut HashMap<String, Tensor>,
 ) -> candle_core::Result<()> {
-    let (m, t) = opt.state()?;
+    let (m, t) = opt.state();
     for (k, v) in m {
         out.insert(format!("{prefix}{k}"), v);
     }

@@ -4,7 +4,7 @@
 //! One file per kernel; each file's doc says what it computes and from which equation:
 //!
 //! - `synaptic_drive`: the sigmoid-synapse drive S of the SmODE/LTC neuron (SmODE eq. 12/15);
-//! - `adam`: one Adam step per parameter in place, bit-identical to the plain ops;
+//! - `adam`: one Adam step per parameter in a single pass, bit-identical to the plain ops;
 //! - `polyak`: the soft target update in place, bit-identical to the plain ops;
 //! - `gelu`: the exact (erf) GELU with its backward, and its derivative σ′ as an op of its own
 //!   (LipsNet's Jacobian);

@@ -1,13 +1,9 @@
 //! `smode_ode`: SmODE's whole ODE module (three layers × `unfolds` semi-implicit Euler steps,
 //! eq. 15, with the eq. 16 sums) as one op; its backward recomputes the forward per sample and
 //! runs the adjoint of eq. 15 back through the unfolds. At batch 1 this replaces ~250 candle ops.
-//! The recomputation takes layer 0's synaptic terms (its n_pre·n_post sigmoids per sample, most
-//! of the forward's work) from a record the forward keeps when a backward can follow.
 //!
 //! This file holds the op and its backward; the spec, the effective parameters and the forward
 //! pass (which the backward recomputes) are in `smode_ode_fwd`.
-
-use std::sync::Mutex;
 
 use candle_core::{CpuStorage, CustomOp3, DType, Layout, Result, Shape, Tensor};
 
@@ -20,23 +16,14 @@ use super::smode_ode_fwd::{
 /// returns [B, Σn + 2] = [final states of all layers | Σ_counted Σ_i f_i | Σ_counted Σ_i h_i²]
 /// per sample (the regulariser's sums before the mean over batch and unfolds of eq. 16).
 pub fn smode_ode(feat: &Tensor, state: &Tensor, params: &Tensor, spec: &OdeSpec) -> Result<Tensor> {
-    let keep = feat.track_op() || state.track_op() || params.track_op();
-    let op = SmodeOde {
-        spec: spec.clone(),
-        keep,
-        record: Mutex::new(None),
-    };
-    feat.contiguous()?
-        .apply_op3(&state.contiguous()?, &params.contiguous()?, op)
+    feat.contiguous()?.apply_op3(
+        &state.contiguous()?,
+        &params.contiguous()?,
+        SmodeOde(spec.clone()),
+    )
 }
 
-struct SmodeOde {
-    spec: OdeSpec,
-    /// Keep layer 0's terms for the backward (a backward can follow).
-    keep: bool,
-    /// [B · layer0_len] from the forward.
-    record: Mutex<Option<Tensor>>,
-}
+struct SmodeOde(OdeSpec);
 
 /// Gradient accumulators of one layer, in effective-parameter form until [`finish_grads`].
 struct LayerGrad<T> {
@@ -172,9 +159,7 @@ fn ode_bwd<T: Real>(
     go: &[T],
     spec: &OdeSpec,
     b: usize,
-    record: Option<&[T]>,
 ) -> (Vec<T>, Vec<T>, Vec<T>) {
-    let rl = Trace::<T>::layer0_len(spec);
     let es = layer_effs(p, spec);
     let n_l = es.len();
     let (n0, ns) = (spec.sizes[0].0, spec.state_dim());
@@ -196,8 +181,7 @@ fn ode_bwd<T: Real>(
     let (mut a, mut a_old, mut a_s, mut a_h) = (zeros(), zeros(), zeros(), zeros());
     for bi in 0..b {
         let fb = &feat[bi * n0..(bi + 1) * n0];
-        let rec = record.map(|r| &r[bi * rl..(bi + 1) * rl]);
-        ode_sample(&es, spec, fb, &state[bi * ns..(bi + 1) * ns], &mut tr, rec);
+        ode_sample(&es, spec, fb, &state[bi * ns..(bi + 1) * ns], &mut tr);
         let gob = &go[bi * (ns + 2)..(bi + 1) * (ns + 2)];
         let gfh = (gob[ns], gob[ns + 1]);
         for ((al, e), &o) in a.iter_mut().zip(&es).zip(&offs) {
@@ -361,8 +345,8 @@ fn finish_grads<T: Real>(e: &LayerEff<T>, gr: &LayerGrad<T>, spec: &OdeSpec, gp:
     }
 }
 
-dispatch_wide!(fn ode_fwd_wide<T>(feat: &[T], state: &[T], p: &[T], spec: &OdeSpec, b: usize, record: Option<&mut [T]>) -> Vec<T> = ode_fwd);
-dispatch_wide!(fn ode_bwd_wide<T>(feat: &[T], state: &[T], p: &[T], go: &[T], spec: &OdeSpec, b: usize, record: Option<&[T]>) -> (Vec<T>, Vec<T>, Vec<T>) = ode_bwd);
+dispatch_wide!(fn ode_fwd_wide<T>(feat: &[T], state: &[T], p: &[T], spec: &OdeSpec, b: usize) -> Vec<T> = ode_fwd);
+dispatch_wide!(fn ode_bwd_wide<T>(feat: &[T], state: &[T], p: &[T], go: &[T], spec: &OdeSpec, b: usize) -> (Vec<T>, Vec<T>, Vec<T>) = ode_bwd);
 
 /// Rows per thread below which a batch stays on one thread (a thread hand-off costs more than
 /// a few samples' unfolds).
@@ -381,47 +365,30 @@ fn row_blocks(b: usize) -> Vec<(usize, usize)> {
         .collect()
 }
 
-/// The forward, its row blocks on separate threads (with their parts of `record`). Samples
-/// are independent, so the output is the same whatever the split.
+/// The forward, its row blocks on separate threads. Samples are independent, so the output is
+/// the same whatever the split.
 fn fwd_chunked<T: Real + Send + Sync>(
     feat: &[T],
     state: &[T],
     p: &[T],
     spec: &OdeSpec,
     b: usize,
-    record: Option<&mut [T]>,
 ) -> Vec<T> {
     use rayon::prelude::*;
     let blocks = row_blocks(b);
     if blocks.len() == 1 {
-        return ode_fwd_wide(feat, state, p, spec, b, record);
+        return ode_fwd_wide(feat, state, p, spec, b);
     }
     let (n0, ns) = (spec.sizes[0].0, spec.state_dim());
-    let rl = Trace::<T>::layer0_len(spec);
-    let mut recs: Vec<Option<&mut [T]>> = match record {
-        Some(r) => {
-            let mut parts = Vec::new();
-            let mut rest = r;
-            for &(a, e) in &blocks {
-                let (head, tail) = rest.split_at_mut((e - a) * rl);
-                parts.push(Some(head));
-                rest = tail;
-            }
-            parts
-        }
-        None => blocks.iter().map(|_| None).collect(),
-    };
     let parts: Vec<Vec<T>> = blocks
         .par_iter()
-        .zip(recs.par_iter_mut())
-        .map(|(&(a, e), rec)| {
+        .map(|&(a, e)| {
             ode_fwd_wide(
                 &feat[a * n0..e * n0],
                 &state[a * ns..e * ns],
                 p,
                 spec,
                 e - a,
-                rec.take(),
             )
         })
         .collect();
@@ -432,7 +399,6 @@ fn fwd_chunked<T: Real + Send + Sync>(
 /// the parameter gradients summed over the blocks in block order (so a given thread count always
 /// gives the same bits; different counts differ by rounding).
 type OdeGrads<T> = (Vec<T>, Vec<T>, Vec<T>);
-#[allow(clippy::too_many_arguments)]
 fn bwd_chunked<T: Real + Send + Sync>(
     feat: &[T],
     state: &[T],
@@ -440,21 +406,18 @@ fn bwd_chunked<T: Real + Send + Sync>(
     go: &[T],
     spec: &OdeSpec,
     b: usize,
-    record: Option<&[T]>,
 ) -> OdeGrads<T> {
     use rayon::prelude::*;
     let blocks = row_blocks(b);
     if blocks.len() == 1 {
-        return ode_bwd_wide(feat, state, p, go, spec, b, record);
+        return ode_bwd_wide(feat, state, p, go, spec, b);
     }
     let (n0, ns) = (spec.sizes[0].0, spec.state_dim());
-    let rl = Trace::<T>::layer0_len(spec);
     let parts: Vec<OdeGrads<T>> = blocks
         .par_iter()
         .map(|&(a, e)| {
             let (f, s) = (&feat[a * n0..e * n0], &state[a * ns..e * ns]);
-            let rec = record.map(|r| &r[a * rl..e * rl]);
-            ode_bwd_wide(f, s, p, &go[a * (ns + 2)..e * (ns + 2)], spec, e - a, rec)
+            ode_bwd_wide(f, s, p, &go[a * (ns + 2)..e * (ns + 2)], spec, e - a)
         })
         .collect();
     let mut gp = vec![T::ZERO; p.len()];
@@ -483,45 +446,17 @@ impl CustomOp3 for SmodeOde {
         s3: &CpuStorage,
         l3: &Layout,
     ) -> Result<(CpuStorage, Shape)> {
-        let spec = &self.spec;
+        let spec = &self.0;
         let b = l1.shape().dims2()?.0;
         spec.check(b, l1, l2, l3)?;
-        let rl = Trace::<f32>::layer0_len(spec);
-        let dev = candle_core::Device::Cpu;
         let c = |s, l| contiguous(s, l, "smode_ode");
         let out = match (s1, s2, s3) {
             (CpuStorage::F32(f), CpuStorage::F32(st), CpuStorage::F32(p)) => {
-                let mut rec = self.keep.then(|| vec![0f32; b * rl]);
-                let out = fwd_chunked(
-                    c(f, l1)?,
-                    c(st, l2)?,
-                    c(p, l3)?,
-                    spec,
-                    b,
-                    rec.as_deref_mut(),
-                );
-                if let Some(r) = rec {
-                    *self.record.lock().expect("record lock") =
-                        Some(Tensor::from_vec(r, b * rl, &dev)?);
-                }
-                CpuStorage::F32(out)
+                CpuStorage::F32(fwd_chunked(c(f, l1)?, c(st, l2)?, c(p, l3)?, spec, b))
             }
             (CpuStorage::F64(f), CpuStorage::F64(st), CpuStorage::F64(p)) => {
                 let c = |s, l| contiguous(s, l, "smode_ode");
-                let mut rec = self.keep.then(|| vec![0f64; b * rl]);
-                let out = fwd_chunked(
-                    c(f, l1)?,
-                    c(st, l2)?,
-                    c(p, l3)?,
-                    spec,
-                    b,
-                    rec.as_deref_mut(),
-                );
-                if let Some(r) = rec {
-                    *self.record.lock().expect("record lock") =
-                        Some(Tensor::from_vec(r, b * rl, &dev)?);
-                }
-                CpuStorage::F64(out)
+                CpuStorage::F64(fwd_chunked(c(f, l1)?, c(st, l2)?, c(p, l3)?, spec, b))
             }
             _ => candle_core::bail!("smode_ode supports f32 and f64 of one dtype"),
         };
@@ -536,10 +471,8 @@ impl CustomOp3 for SmodeOde {
         _res: &Tensor,
         grad: &Tensor,
     ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let spec = &self.spec;
+        let spec = &self.0;
         let grad = grad.contiguous()?;
-        let record = self.record.lock().expect("record lock").clone();
-        let rec_guard = record.as_ref().map(|r| r.storage_and_layout());
         let b = feat.dim(0)?;
         let dev = feat.device();
         let (sf, lf) = feat.storage_and_layout();
@@ -555,10 +488,6 @@ impl CustomOp3 for SmodeOde {
                     cpu_slice(&sg, lg)?,
                     spec,
                     b,
-                    match &rec_guard {
-                        Some((sr, lr)) => Some(cpu_slice(sr, lr)?),
-                        None => None,
-                    },
                 );
                 (
                     Tensor::from_vec(gf, feat.shape(), dev)?,

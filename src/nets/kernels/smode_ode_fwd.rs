@@ -298,46 +298,6 @@ impl<T: Real> Trace<T> {
         );
     }
 
-    /// Length of layer 0's record: σ [m] then S, h, g [nq] (layer 0 reads the features only, so
-    /// its terms are the same at every unfold).
-    pub(super) fn layer0_len(spec: &OdeSpec) -> usize {
-        let (np, nq) = spec.sizes[0];
-        np * nq + 3 * nq
-    }
-
-    /// Copy layer 0's σ, S, h, g out to `rec` (for the backward) ...
-    fn save_layer0(&self, rec: &mut [T]) {
-        let mut off = 0;
-        for v in [&self.sig[0], &self.s[0], &self.h[0], &self.g[0]] {
-            rec[off..off + v.len()].copy_from_slice(v);
-            off += v.len();
-        }
-    }
-
-    /// ... and back in from it, instead of evaluating them again.
-    fn load_layer0(&mut self, rec: &[T]) {
-        let mut off = 0;
-        for v in [
-            &mut self.sig[0],
-            &mut self.s[0],
-            &mut self.h[0],
-            &mut self.g[0],
-        ] {
-            let n = v.len();
-            v.copy_from_slice(&rec[off..off + n]);
-            off += n;
-        }
-    }
-
-    /// Layer 0's terms from the features, or from a forward's record of them.
-    #[inline(always)]
-    fn layer0_terms(&mut self, e: &LayerEff<T>, feat: &[T], rec: Option<&[T]>) {
-        match rec {
-            Some(r) => self.load_layer0(r),
-            None => self.pre_terms(e, 0, 0, feat),
-        }
-    }
-
     /// The same with layer l − 1's current state as the presynaptic input.
     #[inline(always)]
     fn pre_terms_from_prev(&mut self, e: &LayerEff<T>, l: usize, slot: usize) {
@@ -353,8 +313,7 @@ impl<T: Real> Trace<T> {
     }
 }
 
-/// One sample forward: fills `tr` and returns (Σ f, Σ h²) over the counted unfolds. `rec`:
-/// layer 0's terms as a forward recorded them (the backward's replay), else computed here.
+/// One sample forward: fills `tr` and returns (Σ f, Σ h²) over the counted unfolds.
 #[inline(always)]
 pub(super) fn ode_sample<T: Real>(
     es: &[LayerEff<T>],
@@ -362,7 +321,6 @@ pub(super) fn ode_sample<T: Real>(
     feat: &[T],
     state: &[T],
     tr: &mut Trace<T>,
-    rec: Option<&[T]>,
 ) -> (T, T) {
     let n_l = es.len();
     let mut off = 0;
@@ -392,7 +350,7 @@ pub(super) fn ode_sample<T: Real>(
         }
     };
     if spec.joint {
-        tr.layer0_terms(&es[0], feat, rec);
+        tr.pre_terms(&es[0], 0, 0, feat);
         for k in 0..spec.unfolds {
             // Layers l > 0 read layer l − 1's state from before this unfold: evaluate their
             // presynaptic terms before any layer moves.
@@ -407,7 +365,7 @@ pub(super) fn ode_sample<T: Real>(
     } else {
         for l in 0..n_l {
             if l == 0 {
-                tr.layer0_terms(&es[0], feat, rec);
+                tr.pre_terms(&es[0], 0, 0, feat);
             } else {
                 tr.pre_terms_from_prev(&es[l], l, 0);
             }
@@ -419,8 +377,7 @@ pub(super) fn ode_sample<T: Real>(
     (f, h2)
 }
 
-/// Forward of the whole batch: [B, Σn + 2]. With `record` ([B · layer0_len]), each sample's
-/// layer-0 terms are kept there for the backward, which then skips their σ evaluations.
+/// Forward of the whole batch: [B, Σn + 2].
 #[inline(always)]
 pub(super) fn ode_fwd<T: Real>(
     feat: &[T],
@@ -428,9 +385,7 @@ pub(super) fn ode_fwd<T: Real>(
     p: &[T],
     spec: &OdeSpec,
     b: usize,
-    mut record: Option<&mut [T]>,
 ) -> Vec<T> {
-    let rl = Trace::<T>::layer0_len(spec);
     let es = layer_effs(p, spec);
     let (n0, ns) = (spec.sizes[0].0, spec.state_dim());
     let mut out = vec![T::ZERO; b * (ns + 2)];
@@ -442,11 +397,7 @@ pub(super) fn ode_fwd<T: Real>(
             &feat[bi * n0..(bi + 1) * n0],
             &state[bi * ns..(bi + 1) * ns],
             &mut tr,
-            None,
         );
-        if let Some(r) = record.as_deref_mut() {
-            tr.save_layer0(&mut r[bi * rl..(bi + 1) * rl]);
-        }
         let o = &mut out[bi * (ns + 2)..(bi + 1) * (ns + 2)];
         let mut off = 0;
         for x in &tr.x_fin {
