@@ -10,7 +10,7 @@ import sys
 GROUPS = [
     ("gemm (matrix products)", r"gemm"),
     ("SmODE ODE kernel", r"smode_ode|sigmoid_inplace|ode_sample|ode_fwd|ode_bwd"),
-    ("GELU", r"gelu"),
+    ("activations (GELU, its derivative)", r"gelu|linear::Elem"),
     ("Adam and target update", r"adam|polyak"),
     ("copies and zeroing (memmove, memset)", r"memmove|memset|memcpy"),
     ("allocator (malloc, free)", r"malloc|_int_free|cfree|calloc|unlink_chunk|realloc|consolidate|sysmalloc|drop_slow"),
