@@ -42,7 +42,7 @@ use serde::{Deserialize, Deserializer, Serialize};
 use super::caps::{self, CapsConfig};
 use super::metrics::Metrics;
 use super::offpolicy::{
-    ActorOptim, OffPolicyAgent, TwinCritic, agent_tensors, backward_detached, normal_tensor,
+    ActorOptim, OffPolicyAgent, TwinCritic, UpdateNoise, agent_tensors, backward_detached,
     restore_agent_tensors, tanh_gauss,
 };
 use super::replay::Batch;
@@ -330,7 +330,8 @@ pub struct Dsac {
     sigma_bar: Option<[f64; 2]>,
     act_dim: usize,
     iteration: u64,
-    rng: ChaCha12Rng,
+    /// The draws inside updates (the seeded generator in every run).
+    noise: UpdateNoise,
     /// CAPS' smoothness terms on the actor loss (off by default).
     caps: CapsConfig,
 }
@@ -392,7 +393,7 @@ impl Dsac {
             sigma_bar: None,
             act_dim,
             iteration: 0,
-            rng: ChaCha12Rng::seed_from_u64(noise_seed),
+            noise: UpdateNoise::seeded(ChaCha12Rng::seed_from_u64(noise_seed)),
             caps: CapsConfig::default(),
         })
     }
@@ -411,6 +412,19 @@ impl Dsac {
         self
     }
 
+    /// The same agent with its update draws taken from `draws` in order (parity tests against a
+    /// reference implementation; [`UpdateNoise::given`]).
+    pub fn with_given_noise(mut self, draws: impl IntoIterator<Item = Tensor>) -> Self {
+        let rng = self.noise.rng().clone();
+        self.noise = UpdateNoise::given(rng, draws);
+        self
+    }
+
+    /// Given draws not consumed yet (None: the seeded generator).
+    pub fn given_noise_left(&self) -> Option<usize> {
+        self.noise.given_left()
+    }
+
     pub fn update(&mut self, b: &Batch) -> Result<DsacMetrics> {
         let c = &self.cfg;
         let policy_step = self.iteration.is_multiple_of(c.policy_delay);
@@ -423,11 +437,13 @@ impl Dsac {
         let next = self
             .actor_target
             .forward(&b.next_obs, b.next_hid.as_ref(), true)?;
-        let eps_next = normal_tensor(&mut self.rng, &[n, self.act_dim])?;
+        let eps_next = self.noise.normal(&[n, self.act_dim])?;
         let (a_next, logp_next) = tanh_gauss(&next.params, &eps_next)?;
         let (q_next, s_next) =
             mean_and_std(&self.critic_target.forward(&b.next_obs, &a_next, true)?)?;
-        let eps_z = normal_tensor(&mut self.rng, &[2, n])?
+        let eps_z = self
+            .noise
+            .normal(&[2, n])?
             .clamp(-c.target_noise_clip, c.target_noise_clip)?;
         let z_next = (&q_next + (&s_next * eps_z)?)?;
         let (y_q, y_z) = targets(&rew, &b.done, c.gamma, &q_next, &z_next, &logp_next, alpha)?;
@@ -458,7 +474,7 @@ impl Dsac {
         let mut total = loss_z;
         if policy_step {
             let pi = self.actor.forward(&b.obs, b.hid.as_ref(), true)?;
-            let eps = normal_tensor(&mut self.rng, &[n, self.act_dim])?;
+            let eps = self.noise.normal(&[n, self.act_dim])?;
             let (a_new, logp) = tanh_gauss(&pi.params, &eps)?;
             let q_new = mean_and_std(&self.critic.forward(&b.obs, &a_new, true)?)?.0;
             let q_min = q_new.min(0)?;
@@ -472,7 +488,7 @@ impl Dsac {
                 (&pi.params, pi.state.as_ref()),
                 &b.next_obs,
                 b.prev.as_ref(),
-                &mut self.rng,
+                self.noise.rng_mut(),
             )?;
             (m.caps_temporal, m.caps_spatial) = terms;
             let loss_alpha = self.temperature.loss(&logp)?;
@@ -527,7 +543,7 @@ impl OffPolicyAgent for Dsac {
         saved::to_json(&DsacState {
             iteration: self.iteration,
             sigma_bar: self.sigma_bar,
-            rng: RngState::of(&self.rng),
+            rng: RngState::of(self.noise.rng()),
         })
     }
     fn restore(&mut self, t: &HashMap<String, Tensor>, extra: &serde_json::Value) -> Result<()> {
@@ -536,7 +552,7 @@ impl OffPolicyAgent for Dsac {
         let s: DsacState = saved::parse(extra, "agent")?;
         self.iteration = s.iteration;
         self.sigma_bar = s.sigma_bar;
-        self.rng = s.rng.rng("update noise")?;
+        *self.noise.rng_mut() = s.rng.rng("update noise")?;
         Ok(())
     }
 }

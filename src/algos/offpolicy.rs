@@ -2,7 +2,8 @@
 //! through which the trainer drives every algorithm:
 //!
 //! * building blocks: [`TwinCritic`] (both Q networks as one batched MLP), [`tanh_gauss`] (the
-//!   reparameterised TanhGauss sample), [`normal_tensor`] (seeded noise), [`backward_detached`],
+//!   reparameterised TanhGauss sample), [`normal_tensor`] (seeded noise), [`UpdateNoise`] (where
+//!   an update's draws come from: the seeded generator, or given tensors), [`backward_detached`],
 //!   [`ActorOptim`] (the actor's optimisers, per parameter group), [`agent_tensors`] /
 //!   [`restore_agent_tensors`] (an agent's checkpoint tensors);
 //! * [`OffPolicyAgent`], what the loop of [`crate::trainer`] calls: act, update on a replayed
@@ -21,7 +22,7 @@
 //! optionally refreshed by [`burn_in`] over the episode's preceding observations; with
 //! `actor_state: zero` (paper §3.1) updates use the zero state for every sample.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 
 use candle_core::{D, Device, Tensor};
 use candle_nn::{Init, VarBuilder, VarMap};
@@ -161,6 +162,63 @@ pub fn normal_tensor(rng: &mut ChaCha12Rng, shape: &[usize]) -> candle_core::Res
         })
         .collect();
     Tensor::from_vec(v, shape, &Device::Cpu)
+}
+
+/// The standard-normal draws an update consumes (TanhGauss samples, TD3's smoothing noise,
+/// DSAC-T's target-return draws): from the agent's seeded generator, or, for a parity test
+/// against a reference implementation (tests/update_parity.rs), from a queue of given tensors.
+/// With given draws the generator is not touched, so it still names the agent's resume position;
+/// CAPS' spatial noise always comes from the generator.
+pub struct UpdateNoise {
+    rng: ChaCha12Rng,
+    given: Option<VecDeque<Tensor>>,
+}
+
+impl UpdateNoise {
+    /// Draws from `rng` (every normal run).
+    pub fn seeded(rng: ChaCha12Rng) -> Self {
+        UpdateNoise { rng, given: None }
+    }
+
+    /// Draws taken in order from `draws`; running out, or a draw of another shape than the one
+    /// asked for, is an error (never a fallback to the generator).
+    pub fn given(rng: ChaCha12Rng, draws: impl IntoIterator<Item = Tensor>) -> Self {
+        UpdateNoise {
+            rng,
+            given: Some(draws.into_iter().collect()),
+        }
+    }
+
+    /// A [shape] f32 tensor of N(0, 1) draws.
+    pub fn normal(&mut self, shape: &[usize]) -> candle_core::Result<Tensor> {
+        let Some(queue) = &mut self.given else {
+            return normal_tensor(&mut self.rng, shape);
+        };
+        let Some(t) = queue.pop_front() else {
+            candle_core::bail!("update noise: no given draw left for a {shape:?} draw")
+        };
+        if t.dims() != shape {
+            candle_core::bail!(
+                "update noise: the next given draw has shape {:?}, the update asks for {shape:?}",
+                t.dims()
+            )
+        }
+        t.to_dtype(candle_core::DType::F32)
+    }
+
+    /// Given draws not consumed yet (None: draws come from the generator).
+    pub fn given_left(&self) -> Option<usize> {
+        self.given.as_ref().map(VecDeque::len)
+    }
+
+    /// The generator (its position is the agent's resume state; CAPS draws from it).
+    pub fn rng(&self) -> &ChaCha12Rng {
+        &self.rng
+    }
+
+    pub fn rng_mut(&mut self) -> &mut ChaCha12Rng {
+        &mut self.rng
+    }
 }
 
 /// The actor's optimisers: one Adam over `actor.*` (buffers excluded) at the algorithm's actor

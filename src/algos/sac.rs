@@ -23,7 +23,7 @@ use serde::{Deserialize, Deserializer, Serialize};
 use super::caps::{self, CapsConfig};
 use super::metrics::Metrics;
 use super::offpolicy::{
-    ActorOptim, OffPolicyAgent, TwinCritic, agent_tensors, backward_detached, normal_tensor,
+    ActorOptim, OffPolicyAgent, TwinCritic, UpdateNoise, agent_tensors, backward_detached,
     restore_agent_tensors, tanh_gauss,
 };
 use super::replay::Batch;
@@ -189,7 +189,8 @@ pub struct Sac {
     critic_opt: Adam,
     temperature: Temperature,
     act_dim: usize,
-    rng: ChaCha12Rng,
+    /// The draws inside updates (the seeded generator in every run).
+    noise: UpdateNoise,
     /// CAPS' smoothness terms on the actor loss (off by default).
     caps: CapsConfig,
 }
@@ -239,7 +240,7 @@ impl Sac {
             critic_opt,
             temperature,
             act_dim,
-            rng: ChaCha12Rng::seed_from_u64(noise_seed),
+            noise: UpdateNoise::seeded(ChaCha12Rng::seed_from_u64(noise_seed)),
             caps: CapsConfig::default(),
         })
     }
@@ -248,6 +249,19 @@ impl Sac {
     pub fn with_caps(mut self, caps: CapsConfig) -> Self {
         self.caps = caps;
         self
+    }
+
+    /// The same agent with its update draws taken from `draws` in order (parity tests against a
+    /// reference implementation; [`UpdateNoise::given`]).
+    pub fn with_given_noise(mut self, draws: impl IntoIterator<Item = Tensor>) -> Self {
+        let rng = self.noise.rng().clone();
+        self.noise = UpdateNoise::given(rng, draws);
+        self
+    }
+
+    /// Given draws not consumed yet (None: the seeded generator).
+    pub fn given_noise_left(&self) -> Option<usize> {
+        self.noise.given_left()
     }
 
     pub fn update(&mut self, b: &Batch) -> Result<SacMetrics> {
@@ -260,7 +274,7 @@ impl Sac {
         let next = self
             .actor
             .forward(&b.next_obs, b.next_hid.as_ref(), false)?;
-        let eps = normal_tensor(&mut self.rng, &[n, self.act_dim])?;
+        let eps = self.noise.normal(&[n, self.act_dim])?;
         let (a_next, logp_next) = tanh_gauss(&next.params, &eps)?;
         let q_next = self.critic_target.q(&b.next_obs, &a_next, true)?;
         let y = soft_target(&rew, &b.done, c.gamma, &q_next, &logp_next, alpha)?.detach();
@@ -271,7 +285,7 @@ impl Sac {
 
         // Actor and α with the updated critics.
         let pi = self.actor.forward(&b.obs, b.hid.as_ref(), true)?;
-        let eps = normal_tensor(&mut self.rng, &[n, self.act_dim])?;
+        let eps = self.noise.normal(&[n, self.act_dim])?;
         let (a_new, logp) = tanh_gauss(&pi.params, &eps)?;
         let q_min = self.critic.q(&b.obs, &a_new, true)?.min(0)?;
         let objective = ((&logp * alpha)? - q_min)?.mean_all()?;
@@ -284,7 +298,7 @@ impl Sac {
             (&pi.params, pi.state.as_ref()),
             &b.next_obs,
             b.prev.as_ref(),
-            &mut self.rng,
+            self.noise.rng_mut(),
         )?;
         let loss_alpha = self.temperature.loss(&logp)?;
         let grads = backward_detached(&(&loss_pi + loss_alpha)?, &self.vars)?;
@@ -330,14 +344,14 @@ impl OffPolicyAgent for Sac {
     }
     fn extra_state(&self) -> serde_json::Value {
         saved::to_json(&SacState {
-            rng: RngState::of(&self.rng),
+            rng: RngState::of(self.noise.rng()),
         })
     }
     fn restore(&mut self, t: &HashMap<String, Tensor>, extra: &serde_json::Value) -> Result<()> {
         restore_agent_tensors(t, &self.vars, &mut self.actor_opt, &mut self.critic_opt)?;
         self.temperature.restore(t)?;
         let s: SacState = saved::parse(extra, "agent")?;
-        self.rng = s.rng.rng("update noise")?;
+        *self.noise.rng_mut() = s.rng.rng("update noise")?;
         Ok(())
     }
 }

@@ -26,7 +26,7 @@ use serde::{Deserialize, Deserializer, Serialize};
 use super::caps::{self, CapsConfig};
 use super::metrics::Metrics;
 use super::offpolicy::{
-    ActorOptim, OffPolicyAgent, TwinCritic, agent_tensors, backward_detached, normal_tensor,
+    ActorOptim, OffPolicyAgent, TwinCritic, UpdateNoise, agent_tensors, backward_detached,
     restore_agent_tensors,
 };
 use super::replay::Batch;
@@ -188,7 +188,8 @@ pub struct Td3 {
     critic_opt: Adam,
     act_dim: usize,
     iteration: u64,
-    rng: ChaCha12Rng,
+    /// The draws inside updates (the seeded generator in every run).
+    noise: UpdateNoise,
     /// CAPS' smoothness terms on the actor loss (off by default).
     caps: CapsConfig,
 }
@@ -235,7 +236,7 @@ impl Td3 {
             critic_opt,
             act_dim,
             iteration: 0,
-            rng: ChaCha12Rng::seed_from_u64(noise_seed),
+            noise: UpdateNoise::seeded(ChaCha12Rng::seed_from_u64(noise_seed)),
             caps: CapsConfig::default(),
         })
     }
@@ -244,6 +245,19 @@ impl Td3 {
     pub fn with_caps(mut self, caps: CapsConfig) -> Self {
         self.caps = caps;
         self
+    }
+
+    /// The same agent with its update draws taken from `draws` in order (parity tests against a
+    /// reference implementation; [`UpdateNoise::given`]).
+    pub fn with_given_noise(mut self, draws: impl IntoIterator<Item = Tensor>) -> Self {
+        let rng = self.noise.rng().clone();
+        self.noise = UpdateNoise::given(rng, draws);
+        self
+    }
+
+    /// Given draws not consumed yet (None: the seeded generator).
+    pub fn given_noise_left(&self) -> Option<usize> {
+        self.noise.given_left()
     }
 
     pub fn update(&mut self, b: &Batch) -> Result<Td3Metrics> {
@@ -256,7 +270,7 @@ impl Td3 {
         let next = self
             .actor_target
             .forward(&b.next_obs, b.next_hid.as_ref(), true)?;
-        let eps = normal_tensor(&mut self.rng, &[n, self.act_dim])?;
+        let eps = self.noise.normal(&[n, self.act_dim])?;
         let a_next = smoothed_action(&next.params, &eps, c.policy_noise, c.noise_clip)?;
         let q_next = self.critic_target.q(&b.next_obs, &a_next, true)?;
         let y = td_target(&rew, &b.done, c.gamma, &q_next)?.detach();
@@ -285,7 +299,7 @@ impl Td3 {
                 (p, s),
                 &b.next_obs,
                 b.prev.as_ref(),
-                &mut self.rng,
+                self.noise.rng_mut(),
             )?;
             (m.caps_temporal, m.caps_spatial) = terms;
             self.actor_opt
@@ -326,14 +340,14 @@ impl OffPolicyAgent for Td3 {
     fn extra_state(&self) -> serde_json::Value {
         saved::to_json(&Td3State {
             iteration: self.iteration,
-            rng: RngState::of(&self.rng),
+            rng: RngState::of(self.noise.rng()),
         })
     }
     fn restore(&mut self, t: &HashMap<String, Tensor>, extra: &serde_json::Value) -> Result<()> {
         restore_agent_tensors(t, &self.vars, &mut self.actor_opt, &mut self.critic_opt)?;
         let s: Td3State = saved::parse(extra, "agent")?;
         self.iteration = s.iteration;
-        self.rng = s.rng.rng("update noise")?;
+        *self.noise.rng_mut() = s.rng.rng("update noise")?;
         Ok(())
     }
     fn explore_std(&self) -> f64 {
