@@ -441,10 +441,8 @@ impl Dsac {
         let (a_next, logp_next) = tanh_gauss(&next.params, &eps_next)?;
         let (q_next, s_next) =
             mean_and_std(&self.critic_target.forward(&b.next_obs, &a_next, true)?)?;
-        let eps_z = self
-            .noise
-            .normal(&[2, n])?
-            .clamp(-c.target_noise_clip, c.target_noise_clip)?;
+        let clip = c.target_noise_clip;
+        let eps_z = self.noise.normal(&[2, n])?.clamp(-clip, clip)?;
         let z_next = (&q_next + (&s_next * eps_z)?)?;
         let (y_q, y_z) = targets(&rew, &b.done, c.gamma, &q_next, &z_next, &logp_next, alpha)?;
         let (y_q, y_z) = (y_q.detach(), y_z.detach());
