@@ -29,7 +29,8 @@
 //! update; the actor and α step, and all three targets (Z'_1, Z'_2, π') are soft-updated with
 //! τ, only when `iteration % policy_delay == 0` (iteration counted from 0, as GOPS). GOPS also
 //! computes the actor/α gradients on the other iterations and discards them; here they are not
-//! computed then (same result, a third less work).
+//! computed then (same result, a third less work; SmODE's spectrally normalised output layer
+//! then advances its power iteration only on the delay iterations).
 
 use std::collections::HashMap;
 
