@@ -174,8 +174,9 @@ fn differs(got: &[f64], want: &[f64]) -> Option<String> {
     for (i, (g, w)) in got.iter().zip(want).enumerate() {
         let err = (g - w).abs();
         let allowed = REL * w.abs() + FLOOR * scale;
-        let excess = err / allowed;
-        if !(err <= allowed) && worst.is_none_or(|(e, _)| excess > e) {
+        let (excess, within) = (err / allowed, err <= allowed);
+        // A NaN is never within.
+        if !within && worst.is_none_or(|(e, _)| excess > e) {
             worst = Some((excess, i));
         }
     }
