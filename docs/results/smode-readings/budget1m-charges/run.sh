@@ -1,13 +1,17 @@
 #!/bin/bash
-# Session 35: both loop charges at λ_L = λ_M = 10 (the smoothing grid's plain `mlp` and `smode`
+# The run directories under docs/results/smode-readings are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/smode-readings docs/results/smode-readings
+# Both loop charges at λ_L = λ_M = 10 (the smoothing grid's plain `mlp` and `smode`
 # arms given both weights, the committed configs of loop-motion-sweep/lambda10) on vehicle-dlc at
 # Gaussian 0.2, retrained for 1M steps instead of the scenario's 200k (same configs, same seeds),
 # evaluated every 20k steps, then `smode eval` (20 episodes, carried state) from the last
 # checkpoint and again without noise. Two runs at a time; a run with a `done` marker is skipped,
 # an unfinished one redone.
-cd /work/exp/charges35
-B=/work/exp/bin/smode
-C=/work/main/docs/results/smoothing/loop-motion-sweep/lambda10/runs
+: "${EXP:?set EXP to the directory the runs were made in}"
+: "${REPO:?set REPO to the repository root}"
+cd $EXP/charges35
+B=$EXP/bin/smode
+C=$REPO/docs/results/smoothing/loop-motion-sweep/lambda10/runs
 echo "start $(date -u +%T)" >> times.txt
 for s in ${SEEDS:-0 1 2 3 4}; do
   for v in smode mlp; do

@@ -1,14 +1,17 @@
 #!/bin/bash
+# The run directories under docs/results/table1 are kept packed (tools/tidy_runs.py); rebuild them
+# first to run this there: python3 tools/tidy_runs.py unpack docs/results/table1 docs/results/table1
 # Seeds 5-9 of Fig. 2's sine curve at std 0.2236 (the text's "variance 0.05" read literally):
 # under both loop charges (λ_L = λ_M = 10, both nets alike) into charges/, then under the
 # defaults into defaults/; vehicle-sine, 200k steps; two runs at a time (a queue); then smode
 # eval (20 episodes) with and without noise.
-B=/work/exp/bin/smode-0b4bc8a
-cd /work/exp/sine37s
+: "${EXP:?set EXP to the directory the runs were made in}"
+B=$EXP/bin/smode-0b4bc8a
+cd $EXP/sine37s
 mkdir -p charges defaults
 one() { # protocol net seed
   local p=$1 n=$2 s=$3 name=$2-s$3
-  cd /work/exp/sine37s/$p
+  cd $EXP/sine37s/$p
   [ -f $name/eval/gaussian-0.2236/eval.csv ] && return
   rm -rf $name
   local extra=""
