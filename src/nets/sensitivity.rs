@@ -32,6 +32,11 @@ pub const PROBE_STD: f64 = 1e-2;
 /// measures 9.5e-5, a fresh MLP 1.4e-2 (docs/metrics.md).
 pub const SHUTDOWN_SENSITIVITY: f64 = 1e-5;
 
+/// Evaluations in a row below [`SHUTDOWN_SENSITIVITY`] before a run warns: a shut network
+/// stays shut, while a network that only passes through a near-silence reads its input again
+/// at the next evaluation.
+pub const SHUTDOWN_EVALS: u32 = 2;
+
 /// Rows per batched forward, so a long evaluation's probe stays within a few MB.
 const CHUNK: usize = 2048;
 

@@ -16,7 +16,9 @@ use crate::envs::{Env, NoisyEnv};
 use crate::metrics::{Evaluation, evaluate_probed, evaluate_with};
 use crate::nets::Actor;
 use crate::nets::kernels::{compute_threads, matmul_kernels};
-use crate::nets::sensitivity::{SHUTDOWN_SENSITIVITY, SensitivityProbe, shutdown_advice};
+use crate::nets::sensitivity::{
+    SHUTDOWN_EVALS, SHUTDOWN_SENSITIVITY, SensitivityProbe, shutdown_advice,
+};
 use crate::params::{SEED_EVAL_ENV, SEED_EVAL_NOISE, SEED_EVAL_PROBE, sub_seed};
 use crate::rundir::{CHECKPOINT_DIR, PROGRESS_FILE, write_atomic};
 use crate::scenario::Scenario;
@@ -271,6 +273,8 @@ pub struct Recorder {
     last_fluct: f64,
     /// The shutdown warning was printed (once per process).
     warned_shutdown: bool,
+    /// Consecutive evaluations, since updates began, whose sensitivity was below the bound.
+    insensitive_evals: u32,
 }
 
 impl Recorder {
@@ -293,6 +297,7 @@ impl Recorder {
             last_tar: f64::NAN,
             last_fluct: f64::NAN,
             warned_shutdown: false,
+            insensitive_evals: 0,
         }
     }
 
@@ -424,19 +429,22 @@ impl Recorder {
     }
 
     /// Say once, on stderr, that the actor has stopped reading its observation, and what to
-    /// change. Only once updates have begun: a freshly initialised SmODE actor reads its input
-    /// only weakly, and what the warning is about is what training did to it. Printed under
-    /// `--quiet` too: it says the run is failing, not how far it is.
+    /// change: when two evaluations in a row measure it, once updates have begun. A freshly
+    /// initialised SmODE actor reads its input only weakly, and what the warning is about is
+    /// what training did to it; on Walker2d one seed at Table 11's λ passes below the bound
+    /// for a single evaluation and recovers (docs/metrics.md). Printed under `--quiet` too: it
+    /// says the run is failing, not how far it is.
     fn warn_on_shutdown(&mut self, sc: &Scenario, c: &Counters, sensitivity: f64) {
         // NaN (no step measured) is no evidence either way.
-        let quiet = sensitivity.is_nan() || sensitivity >= SHUTDOWN_SENSITIVITY;
-        if self.warned_shutdown || c.updates == 0 || quiet {
+        let below = c.updates > 0 && sensitivity < SHUTDOWN_SENSITIVITY;
+        self.insensitive_evals = if below { self.insensitive_evals + 1 } else { 0 };
+        if self.warned_shutdown || self.insensitive_evals < SHUTDOWN_EVALS {
             return;
         }
         let step = c.step;
         self.warned_shutdown = true;
         eprintln!(
-            "smode: warning: at step {step} the {} actor stopped reading its observation (observation sensitivity {sensitivity:.2e} < {SHUTDOWN_SENSITIVITY:.0e}: its action is the same whatever it observes; column {SENSITIVITY_COLUMN} of progress.csv); {}",
+            "smode: warning: at step {step} the {} actor stopped reading its observation (observation sensitivity {sensitivity:.2e} < {SHUTDOWN_SENSITIVITY:.0e} at {SHUTDOWN_EVALS} evaluations in a row: its action is the same whatever it observes; column {SENSITIVITY_COLUMN} of progress.csv); {}",
             sc.net,
             shutdown_advice(sc.net)
         );
